@@ -70,6 +70,8 @@ EPISODE_ARGS = (
     "suboptimal_fraction",
     "image_size",
     "seed",
+    "action_noise",
+    "gripper_flip",
 )
 DATASET_ARGS = (*EPISODE_ARGS, "video", "repo_id")
 
@@ -92,6 +94,8 @@ class CollectConfig:
     suboptimal_fraction: float = 0.0
     image_size: int = 64
     seed: int = 0
+    action_noise: float = 0.0
+    gripper_flip: float = 0.0
     video: bool = False
     workers: int = 1
     max_retries: int = 20
@@ -192,13 +196,21 @@ def _cached_env(cfg: CollectConfig, env_index: int) -> Any:
     return _ENVS[key]
 
 
-def rollout(env: Any, seed: int, suboptimal: bool) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """One expert episode: per-frame (observation, action, stage in progress) and the final info."""
+def rollout(
+    env: Any, seed: int, suboptimal: bool, action_noise: float = 0.0, gripper_flip: float = 0.0
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """One expert episode: per-frame (observation, expert action, stage in progress) and the final info.
+
+    With ``action_noise`` (std in metres) or ``gripper_flip`` (probability per step) the env executes a
+    perturbed action (seeded by ``seed``) and the expert continues from it (``ScriptedExpert.executed``)."""
     from gym_scan import ScriptedExpert, depth
+    from gym_scan.env import ACTION_HIGH, ACTION_LOW
 
     obs, info = env.reset(seed=seed)
     expert = ScriptedExpert(env, suboptimal=suboptimal, seed=seed)
     expert.reset()
+    noise_rng = np.random.default_rng([seed, 104729])
+    noisy = action_noise > 0 or gripper_flip > 0
     frames: dict[str, list[np.ndarray]] = {
         k: [] for k in ("front", "crop", "depth", "state", "action", "stage")
     }
@@ -211,6 +223,13 @@ def rollout(env: Any, seed: int, suboptimal: bool) -> tuple[dict[str, np.ndarray
         frames["state"].append(np.asarray(obs["agent_pos"], dtype=np.float32))
         frames["action"].append(action)
         frames["stage"].append(np.int64(info["stage"]))
+        if noisy:
+            executed = action.copy()
+            executed[:3] += noise_rng.normal(0.0, action_noise, 3) if action_noise > 0 else 0.0
+            if noise_rng.random() < gripper_flip:
+                executed[3] = 1.0 - executed[3]
+            action = np.clip(executed, ACTION_LOW, ACTION_HIGH).astype(np.float32)
+            expert.executed(action)
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
     return {k: np.stack(v) for k, v in frames.items()}, info
@@ -232,7 +251,7 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
     start = time.perf_counter()
     for retry in range(cfg.max_retries + 1):
         seed = episode_seed(cfg.seed, spec.env_index, spec.episode, retry)
-        frames, info = rollout(env, seed, spec.suboptimal)
+        frames, info = rollout(env, seed, spec.suboptimal, cfg.action_noise, cfg.gripper_flip)
         if info["is_success"]:
             break
     else:
@@ -250,6 +269,7 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
         "seed": seed,
         "retries": retry,
         "suboptimal": spec.suboptimal,
+        "action_noise": cfg.action_noise,
         "length": int(len(frames["action"])),
         "task": env.unwrapped.task_description,
         "num_stages": int(info["num_stages"]),
@@ -409,7 +429,12 @@ def write_dataset(cfg: CollectConfig, specs: Iterable[EpisodeSpec], out: Path, s
 # Orchestration.
 
 
+# Arguments added later, with the value that datasets written before them were collected with.
+LATER_ARGS = {"action_noise": 0.0, "gripper_flip": 0.0}
+
+
 def _check_args(found: dict[str, Any], wanted: dict[str, Any], where: Path) -> None:
+    found = {**LATER_ARGS, **found}
     diff = {k: (found.get(k), v) for k, v in wanted.items() if found.get(k) != v}
     if diff:
         lines = ", ".join(f"{k}: existing={a!r} requested={b!r}" for k, (a, b) in diff.items())
@@ -487,6 +512,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="fraction of demos per env from the sub-optimal (length-variant) expert",
     )
+    add(
+        "action_noise",
+        type=float,
+        default=0.0,
+        help="std (m) of Gaussian noise on the executed position; the expert's action is recorded (DART)",
+    )
+    add(
+        "gripper_flip",
+        type=float,
+        default=0.0,
+        help="probability per step of executing the other gripper command",
+    )
     add("image_size", type=int, default=64)
     add("seed", type=int, default=0)
     add("root", type=Path, default=None, help="output folder (default: data/<repo_id name>)")
@@ -507,6 +544,10 @@ def config_from_args(argv: list[str] | None = None) -> CollectConfig:
         raise CollectError(f"--episodes-per-env must be >= 1, got {episodes}")
     if not 0.0 <= args.suboptimal_fraction <= 1.0:
         raise CollectError(f"--suboptimal-fraction must be in [0, 1], got {args.suboptimal_fraction}")
+    if args.action_noise < 0:
+        raise CollectError(f"--action-noise must be >= 0 (metres), got {args.action_noise}")
+    if not 0.0 <= args.gripper_flip <= 1.0:
+        raise CollectError(f"--gripper-flip must be in [0, 1], got {args.gripper_flip}")
     if args.seed < 0:
         raise CollectError(f"--seed must be >= 0, got {args.seed}")
     repo_id = args.repo_id or f"local/scan_{args.task}_{args.split}_{args.robot}"
@@ -522,6 +563,8 @@ def config_from_args(argv: list[str] | None = None) -> CollectConfig:
         suboptimal_fraction=args.suboptimal_fraction,
         image_size=args.image_size,
         seed=args.seed,
+        action_noise=args.action_noise,
+        gripper_flip=args.gripper_flip,
         video=args.video,
         workers=max(1, args.workers),
         max_retries=args.max_retries,

@@ -6,6 +6,12 @@ object positions and the arm's tracking lag. Waypoints are recomputed from the l
 or cup may have been nudged). ``suboptimal=True`` inserts trivial moves that still finish the task: one random
 detour waypoint in the air before one of the transfers, held for 0-2 steps (SCAN's Experiment 2 uses such
 demonstrations).
+
+Labelling perturbed states (noise-injected collection, DART: Laskey et al. 2017): the expert's command
+integrates its own last command, so a collector that executes a perturbed action calls :meth:`executed` with
+it; the next command then starts from what the arm was actually told, i.e. the label is the expert's
+correction from the perturbed state. If the cube is lost during a transfer (a perturbed grasp or a dropped
+cube), the plan goes back to the approach above the cube and grasps again.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ PUSH_STANDOFF = CUP_RADIUS + 0.045  # start of the push, from the cup centre alo
 PUSH_END_Y = -0.49  # the table edge is at y = -0.375; the cup falls once its centre passes it
 CLOSE_STEPS = 4  # steps spent closing on the cube before lifting
 OPEN_STEPS = 2
+HELD_DISTANCE = 0.04  # cube centre farther than this from the TCP during a transfer: it is not held
 
 
 @dataclass
@@ -38,6 +45,7 @@ class Waypoint:
     gripper: float
     hold: int = 0
     tolerance: float = 0.012
+    needs_cube: bool = False  # a transfer: if the cube is not held, go back and grasp it again
 
 
 class ScriptedExpert:
@@ -84,6 +92,9 @@ class ScriptedExpert:
         if not self._plan or env.episode_steps <= self._last_step:
             self.reset()
         self._last_step = env.episode_steps
+        wp = self._plan[min(self._index, len(self._plan) - 1)]
+        if wp.needs_cube and np.linalg.norm(env.object_positions()["cube"] - env.tcp_pos) > HELD_DISTANCE:
+            self._index, self._held = 0, 0  # lost it: approach above the cube again
         while True:
             wp = self._plan[min(self._index, len(self._plan) - 1)]
             goal = wp.target(env)
@@ -101,6 +112,11 @@ class ScriptedExpert:
             delta *= self.max_step / dist
         self._command = np.clip(self._command + delta, ACTION_LOW[:3], ACTION_HIGH[:3])
         return np.array([*self._command, wp.gripper], dtype=np.float32)
+
+    def executed(self, action: np.ndarray) -> None:
+        """Tell the expert which action the env actually executed (e.g. its label plus noise): its next
+        command then continues from there, so it labels the perturbed state with a correction."""
+        self._command = np.clip(np.asarray(action[:3], dtype=np.float64), ACTION_LOW[:3], ACTION_HIGH[:3])
 
     # ------------------------------------------------------------------ planning
 
@@ -121,10 +137,10 @@ class ScriptedExpert:
             Waypoint(cube(0.10), OPEN),
             Waypoint(cube(GRASP_Z), OPEN, hold=CLOSE_STEPS - 1, tolerance=0.008),
             Waypoint(cube(GRASP_Z), CLOSED, hold=CLOSE_STEPS, tolerance=0.02),
-            Waypoint(cube(CARRY_Z), CLOSED, tolerance=0.03),
+            Waypoint(cube(CARRY_Z), CLOSED, tolerance=0.03, needs_cube=True),
             *self._detour(0, CLOSED),
-            Waypoint(bowl(CARRY_Z), CLOSED, tolerance=0.02),
-            Waypoint(bowl(release_z), CLOSED, tolerance=0.015),
+            Waypoint(bowl(CARRY_Z), CLOSED, tolerance=0.02, needs_cube=True),
+            Waypoint(bowl(release_z), CLOSED, tolerance=0.015, needs_cube=True),
             Waypoint(bowl(release_z), OPEN, hold=OPEN_STEPS, tolerance=0.03),
         ]
         if env.task.with_cup:
@@ -151,4 +167,4 @@ class ScriptedExpert:
             [self._rng.uniform(0.32, 0.55), self._rng.uniform(-0.15, 0.15), self._rng.uniform(0.18, 0.26)]
         )
         pause = int(self._rng.integers(0, 3))
-        return [Waypoint(lambda e: point, gripper, hold=pause, tolerance=0.04)]
+        return [Waypoint(lambda e: point, gripper, hold=pause, tolerance=0.04, needs_cube=slot == 0)]
