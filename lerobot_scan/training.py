@@ -35,9 +35,15 @@ class TrainingSetup:
 
 
 def make_training_setup(
-    cfg: PreTrainedConfig, repo_id: str, root: str | Path, batch_size: int = 8, seed: int = 0
+    cfg: PreTrainedConfig,
+    repo_id: str,
+    root: str | Path,
+    batch_size: int = 8,
+    seed: int = 0,
+    num_workers: int = 0,
 ) -> TrainingSetup:
-    """Open the dataset with the delta timestamps ``cfg`` asks for and build everything from it."""
+    """Open the dataset with the delta timestamps ``cfg`` asks for and build everything from it
+    (``num_workers`` DataLoader processes, as ``lerobot-train --num_workers``)."""
     meta = LeRobotDataset(repo_id, root=root, video_backend="pyav").meta
     dataset = LeRobotDataset(
         repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta), video_backend="pyav"
@@ -45,6 +51,11 @@ def make_training_setup(
     policy = make_policy(cfg, ds_meta=dataset.meta)
     preprocessor, postprocessor = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
     loader = torch.utils.data.DataLoader(
-        dataset, batch_size=batch_size, shuffle=True, generator=torch.Generator().manual_seed(seed)
+        dataset,
+        batch_size=batch_size,
+        shuffle=True,
+        generator=torch.Generator().manual_seed(seed),
+        num_workers=num_workers,
+        persistent_workers=num_workers > 0,
     )
     return TrainingSetup(policy, preprocessor, postprocessor, dataset, loader)

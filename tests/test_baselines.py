@@ -39,7 +39,7 @@ D = 8
 # Small everything (as SCAN's tests): 16 px frames, 2 demos of at most 6 frames, no dropout (deterministic
 # overfitting and round trips).
 SMALL = {"device": "cpu", "push_to_hub": False, "image_size": 16, "max_demo_frames": 6, "n_demos": 2,
-         "dropout": 0.0, "embed_dim": 32, "actor_hidden_dims": (64,)}  # fmt: skip
+         "dropout": 0.0, "embed_dim": 32, "actor_hidden_dims": (64,), "train_window": 4}  # fmt: skip
 TYPES = {
     "bc": {},
     "taskemb": {},

@@ -27,7 +27,8 @@ def dataset_root(tmp_path_factory):
 
 
 def small_config(**overrides) -> ScanConfig:
-    kwargs = dict(device="cpu", push_to_hub=False, image_size=16, max_demo_frames=6, n_demos=2, dropout=0.0)
+    kwargs = dict(device="cpu", push_to_hub=False, image_size=16, max_demo_frames=6, n_demos=2, dropout=0.0,
+                  train_window=4)  # fmt: skip
     return ScanConfig(**{**kwargs, **overrides})
 
 
@@ -50,7 +51,7 @@ def test_training_steps_on_a_foreign_dataset(setup, dataset_root):
     batches = setup.batches()
     for _ in range(3):
         batch = next(batches)
-        assert batch[RGB_KEY].shape == (6, 2, 3, 16, 16) and batch[ACTION].shape == (6, 1, 4)
+        assert batch[RGB_KEY].shape == (6, 5, 3, 16, 16) and batch[ACTION].shape == (6, 4, 4)  # windows
         loss, info = policy.forward(batch)
         optim.zero_grad()
         loss.backward()
@@ -61,7 +62,7 @@ def test_training_steps_on_a_foreign_dataset(setup, dataset_root):
 
 def test_overfits_one_batch(dataset_root):
     torch.manual_seed(0)
-    setup = make_training_setup(small_config(), REPO, dataset_root, batch_size=8)
+    setup = make_training_setup(small_config(random_shift=0), REPO, dataset_root, batch_size=8)
     policy, batch = setup.policy, next(setup.batches())
     policy.train()
     optim = torch.optim.Adam(policy.get_optim_params(), lr=1e-3)

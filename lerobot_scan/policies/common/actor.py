@@ -118,6 +118,7 @@ class ActorNet(nn.Module):
         action_dim: positions plus one gripper command.
         hidden_dims: dense layer sizes of both heads.
         max_len: maximum length of the positional encoding (100 in the paper); later steps use the last row.
+        positional_encoding: False leaves PE_1D out (an ablation: the step index can act as a clock).
     """
 
     def __init__(
@@ -128,8 +129,10 @@ class ActorNet(nn.Module):
         action_dim: int,
         hidden_dims: tuple[int, ...],
         max_len: int,
+        positional_encoding: bool = True,
     ):
         super().__init__()
+        self.positional_encoding = positional_encoding
         in_act = 2 * embed_dim + state_dim + task_dim
         self.action_head = GaussianGripperHead(in_act, hidden_dims, action_dim - 1)
         self.inverse_model = GaussianGripperHead(4 * embed_dim, hidden_dims, action_dim - 1)
@@ -140,7 +143,9 @@ class ActorNet(nn.Module):
     ) -> HeadOutput:
         """emb_p, emb_crp: (B, D); state: (B, S); emb_task: (B, D_task) or None; step: (B,) long."""
         parts = [emb_p, emb_crp, state] + ([emb_task] if emb_task is not None else [])
-        x = torch.cat(parts, dim=-1) + self.pe[step.clamp(0, self.pe.shape[0] - 1)]
+        x = torch.cat(parts, dim=-1)
+        if self.positional_encoding:
+            x = x + self.pe[step.clamp(0, self.pe.shape[0] - 1)]
         return self.action_head(x)
 
     def inverse(self, emb_p: Tensor, emb_crp: Tensor, emb_p_next: Tensor, emb_crp_next: Tensor) -> HeadOutput:

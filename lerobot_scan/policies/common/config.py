@@ -32,7 +32,9 @@ class DemoConditionedConfig(PreTrainedConfig):
           ``demo_repo_id``/``demo_root`` None means the training dataset itself, minus the sample's own
           episode; it is written into the config in training so that ``lerobot-eval`` finds it, and can be
           overridden with ``--policy.demo_root`` (e.g. with the novel-split dataset).
-        - Frame t+1 (``observation_delta_indices = [0, 1]``) feeds the inverse dynamics model in training.
+        - Training samples are playout windows (Algorithm 1): frames t..t+W (t+W only for the inverse model)
+          and actions t..t+W-1 of one episode, whose W states share one draw of K demos. LeRobot pads past
+          the episode's end (``*_is_pad``); padded states and pairs are masked out of the losses.
 
     Args:
         preset: "cpu" (small SA conv trunk, 64 px, 20 demo frames) or "paper" (two SA-ResNet18, 128 px,
@@ -43,6 +45,8 @@ class DemoConditionedConfig(PreTrainedConfig):
         embed_dim: size of the visual embeddings emb^p, emb^crp, emb^d (128, supp. Table 2).
         actor_hidden_dims: dense layer sizes of the ActorNet heads.
         max_episode_len: length of the positional encoding table (100, supp. Table 3).
+        positional_encoding: add PE_1D(t) to the action head's input (the paper's choice); False for the
+            ablation that keeps the step out of the policy.
         dropout: dropout after the visual heads' dense layer (0.5, supp. Table 2).
         n_demos: K, the number of demonstrations per task (5 in the paper's main results).
         demo_repo_id: repo id of the demo dataset; None = the training dataset's.
@@ -53,6 +57,9 @@ class DemoConditionedConfig(PreTrainedConfig):
             the uniform subsampling, so frame i of every demo is the same absolute step (TANet sets it).
         demo_seed: seed of the demo draws (training) and of the fixed per-task K demos at evaluation.
         demo_video_backend: decoder for video demo datasets.
+        train_window: W, playout states per training sample (1 = single states). See docs/design.md.
+        random_shift: DrQ random shift (Kostrikov et al. 2020) of the playout frames in training, in pixels
+            (0 = off): replicate-pad and crop back at a random offset, per frame.
         rgb_key: RGB image feature of playouts and demos.
         depth_key: depth image feature, or None.
         crop_key: end-effector crop image feature (playout only).
@@ -80,6 +87,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     embed_dim: int = 128
     actor_hidden_dims: tuple[int, ...] = (256, 128)
     max_episode_len: int = 100
+    positional_encoding: bool = True
     dropout: float = 0.5
 
     # Demonstrations.
@@ -90,6 +98,10 @@ class DemoConditionedConfig(PreTrainedConfig):
     demo_stride: int | None = None
     demo_seed: int = 0
     demo_video_backend: str = "pyav"
+
+    # Training samples.
+    train_window: int = 16
+    random_shift: int = 4
 
     # Inputs.
     rgb_key: str = "observation.images.front"
@@ -122,6 +134,10 @@ class DemoConditionedConfig(PreTrainedConfig):
             )
         if self.demo_stride is not None and self.demo_stride < 1:
             raise ValueError(f"`demo_stride` must be at least 1 (or None). Got {self.demo_stride}.")
+        if self.train_window < 1:
+            raise ValueError(f"`train_window` must be at least 1. Got {self.train_window}.")
+        if self.random_shift < 0:
+            raise ValueError(f"`random_shift` must be >= 0 pixels. Got {self.random_shift}.")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"`dropout` must be in [0, 1). Got {self.dropout}.")
         if self.n_obs_steps != 1:
@@ -129,11 +145,11 @@ class DemoConditionedConfig(PreTrainedConfig):
 
     @property
     def observation_delta_indices(self) -> list[int]:
-        return [0, 1]
+        return list(range(self.train_window + 1))  # t..t+W: the last frame only feeds the inverse model
 
     @property
     def action_delta_indices(self) -> list[int]:
-        return [0]
+        return list(range(self.train_window))
 
     @property
     def reward_delta_indices(self) -> None:

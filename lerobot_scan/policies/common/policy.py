@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ from torch import Tensor, nn
 from .actor import ActorNet, HeadOutput, actor_losses
 from .config import DemoConditionedConfig
 from .demos import DemoBank, assign_demos, stack_demos, subsample_indices
-from .visual import VisualHead
+from .visual import VisualHead, random_shift
 
 
 class DemoModule(nn.Module, abc.ABC):
@@ -60,14 +61,39 @@ class DemoModule(nn.Module, abc.ABC):
         """
 
 
+@dataclass
+class PlayoutStates:
+    """The N = B * W playout states of a batch of B training windows, flattened window-major.
+
+    Attributes:
+        emb_p, emb_crp: (N, D) embeddings of the frames at each state's step.
+        state: (N, S) normalised EE vector; action: (N, A) normalised target action.
+        step: (N,) long, each state's own episode step (the positional encoding's t).
+        act_mask: (N,) bool, real (not padded) states; inv_mask: (N,) bool, real (t, t+1) pairs.
+        out_inv: the inverse model's prediction for each state's (t, t+1) pair.
+        tasks, episodes: (N) task and own episode of each state (None when demos come from another dataset).
+    """
+
+    emb_p: Tensor
+    emb_crp: Tensor
+    state: Tensor
+    action: Tensor
+    step: Tensor
+    act_mask: Tensor
+    inv_mask: Tensor
+    out_inv: HeadOutput
+    tasks: list[str]
+    episodes: list[int | None]
+
+
 class DemoConditionedPolicy(PreTrainedPolicy):
     """Visual heads + demo module + ActorNet (main paper Figures 2 and 3).
 
-    Training (Algorithm 1): for each task in the batch K demos are drawn from the demo dataset (never the
-    sample's own episode when the demo dataset is the training dataset) and encoded once for all samples of
-    that task. Evaluation (Algorithm 2): the K demos of a task are drawn once, seeded by (task, `demo_seed`),
-    and their encoding is cached across steps and episodes; user-given demos (:meth:`set_demonstrations`)
-    take precedence.
+    Training (Algorithm 1): a sample is a window of W consecutive playout states (``train_window``); for each
+    task in the batch K demos are drawn from the demo dataset (never the window's own episode when the demo
+    dataset is the training dataset) and encoded once for all states of that task. Evaluation (Algorithm 2):
+    the K demos of a task are drawn once, seeded by (task, `demo_seed`), and their encoding is cached across
+    steps and episodes; user-given demos (:meth:`set_demonstrations`) take precedence.
     """
 
     config_class = DemoConditionedConfig
@@ -104,6 +130,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             action_dim,
             config.actor_hidden_dims,
             config.max_episode_len,
+            config.positional_encoding,
         )
 
         self._demo_bank: DemoBank | None = None
@@ -128,34 +155,22 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         self._step: Tensor | None = None
 
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
-        """Loss of a training batch with frames t and t+1.
+        """Loss of a batch of B training windows: the mean over their real states (and real (t, t+1) pairs).
 
         Args:
-            batch: images (B, 2, C, H, W) in [0, 1], ``observation.state`` (B, 2, S), ``action`` (B, 1, A)
-                normalised, ``*_is_pad`` masks, ``task`` (list of B str), ``episode_index`` (B,) and
-                ``timestamp`` (B,).
+            batch: images (B, W + 1, C, H, W) in [0, 1], ``observation.state`` (B, W + 1, S), ``action``
+                (B, W, A) normalised, ``*_is_pad`` masks, ``task`` (list of B str), ``episode_index`` (B,)
+                and ``timestamp`` (B,) of each window's first frame.
         """
         self._encoded_cache.clear()  # weights change: encodings cached for evaluation are stale
-        b = batch[OBS_STATE].shape[0]
-        emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x.flatten(0, 1))
-        emb_p, emb_crp = emb_p.view(b, 2, -1), emb_crp.view(b, 2, -1)
+        s = self._playout_states(batch)
         emb_task = None
         if self._uses_demos:
-            episodes = batch["episode_index"].tolist() if self._exclude_own_episode else [None] * b
-            emb_task, _ = self._task_embedding_for_training(emb_p[:, 0], list(batch["task"]), episodes)
-        out_act = self.actor.act(emb_p[:, 0], emb_crp[:, 0], batch[OBS_STATE][:, 0], emb_task,
-                                 self._step_from_timestamp(batch["timestamp"]))  # fmt: skip
-        out_inv = self.actor.inverse(emb_p[:, 0], emb_crp[:, 0], emb_p[:, 1], emb_crp[:, 1])
-        act_mask = ~batch[f"{ACTION}_is_pad"][:, 0]
-        inv_mask = act_mask & ~batch[f"{self.config.rgb_key}_is_pad"][:, 1]
+            emb_task, _ = self._task_embedding_for_training(s.emb_p, s.tasks, s.episodes)
+        out_act = self.actor.act(s.emb_p, s.emb_crp, s.state, emb_task, s.step)
+        cfg = self.config
         return actor_losses(
-            out_act,
-            out_inv,
-            batch[ACTION][:, 0],
-            act_mask,
-            inv_mask,
-            self.config.lambda_pos,
-            self.config.lambda_g,
+            out_act, s.out_inv, s.action, s.act_mask, s.inv_mask, cfg.lambda_pos, cfg.lambda_g
         )
 
     @torch.no_grad()
@@ -240,11 +255,49 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             raise ValueError("`fps` is unknown: set --policy.fps to the dataset's frame rate.")
         return (timestamp * self.config.fps).round().long()
 
-    def _encode_playout(self, batch: dict[str, Any], flat) -> tuple[Tensor, Tensor]:
-        """emb^p and emb^crp of the playout frames, each (N, D) with N the frames ``flat`` lays out."""
+    def _encode_playout(self, batch: dict[str, Any], flat, augment: bool = False) -> tuple[Tensor, Tensor]:
+        """emb^p and emb^crp of the playout frames, each (N, D) with N the frames ``flat`` lays out;
+        ``augment`` applies the training-time random shift (RGB and depth of a frame move together)."""
         cfg = self.config
+        rgb, crop = flat(batch[cfg.rgb_key]), flat(batch[cfg.crop_key])
         depth = flat(batch[cfg.depth_key])[:, :1] if cfg.depth_key is not None else None
-        return self.visual_rgbd(flat(batch[cfg.rgb_key]), depth), self.visual_crop(flat(batch[cfg.crop_key]))
+        if augment and cfg.random_shift > 0:
+            rgbd = random_shift(rgb if depth is None else torch.cat([rgb, depth], dim=1), cfg.random_shift)
+            rgb, depth = rgbd[:, :3], (None if depth is None else rgbd[:, 3:])
+            crop = random_shift(crop, cfg.random_shift)
+        return self.visual_rgbd(rgb, depth), self.visual_crop(crop)
+
+    def _playout_states(self, batch: dict[str, Any]) -> PlayoutStates:
+        """Encode the W + 1 frames of each window once and lay out its W states (see :class:`PlayoutStates`).
+
+        Windows start at any frame (LeRobot's sampler); one that runs past its episode's end is padded by
+        LeRobot, and its padded states (and the pair of the last real state, which has no real t + 1) are
+        masked out, so the losses average exactly the real states and pairs of the batch."""
+        w = self.config.train_window
+        b = batch[OBS_STATE].shape[0]
+        emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x.flatten(0, 1), augment=self.training)
+        emb_p, emb_crp = emb_p.view(b, w + 1, -1), emb_crp.view(b, w + 1, -1)
+        out_inv = self.actor.inverse(
+            emb_p[:, :w].flatten(0, 1), emb_crp[:, :w].flatten(0, 1),
+            emb_p[:, 1:].flatten(0, 1), emb_crp[:, 1:].flatten(0, 1),
+        )  # fmt: skip
+        act_mask = ~batch[f"{ACTION}_is_pad"][:, :w]
+        inv_mask = act_mask & ~batch[f"{self.config.rgb_key}_is_pad"][:, 1 : w + 1]
+        first = self._step_from_timestamp(batch["timestamp"])
+        step = first[:, None] + torch.arange(w, device=first.device)
+        episodes = batch["episode_index"].tolist() if self._exclude_own_episode else [None] * b
+        return PlayoutStates(
+            emb_p=emb_p[:, :w].flatten(0, 1),
+            emb_crp=emb_crp[:, :w].flatten(0, 1),
+            state=batch[OBS_STATE][:, :w].flatten(0, 1),
+            action=batch[ACTION][:, :w].flatten(0, 1),
+            step=step.flatten(),
+            act_mask=act_mask.flatten(),
+            inv_mask=inv_mask.flatten(),
+            out_inv=out_inv,
+            tasks=[task for task in batch["task"] for _ in range(w)],
+            episodes=[ep for ep in episodes for _ in range(w)],
+        )
 
     def _encode_demos(self, demos: Sequence[Tensor]) -> Any:
         """Run visual_rgbd on the real frames of ``demos`` (uint8 (L_i, C, H, W)) and the demo module on the

@@ -148,3 +148,21 @@ class VisualHead(nn.Module):
         if x.shape[-2:] == (self.image_size, self.image_size):
             return x
         return F.interpolate(x, size=(self.image_size, self.image_size), mode="bilinear", antialias=True)
+
+
+def random_shift(x: Tensor, pad: int, generator: torch.Generator | None = None) -> Tensor:
+    """DrQ's random shift (Kostrikov et al. 2020, arxiv.org/abs/2004.13649): replicate-pad each image by
+    ``pad`` pixels and crop it back at a random integer offset, independently per image.
+
+    Args:
+        x: (N, C, H, W) float images; channels stacked together (e.g. RGB + depth) move together.
+    """
+    if pad == 0:
+        return x
+    n, _, h, w = x.shape
+    padded = F.pad(x, (pad, pad, pad, pad), mode="replicate")
+    shift = torch.randint(0, 2 * pad + 1, (n, 2), generator=generator).to(x.device)
+    rows = (torch.arange(h, device=x.device)[None] + shift[:, :1])[:, :, None].expand(n, h, w)
+    cols = (torch.arange(w, device=x.device)[None] + shift[:, 1:])[:, None, :].expand(n, h, w)
+    index = (rows * (w + 2 * pad) + cols).flatten(1)[:, None].expand(-1, x.shape[1], -1)
+    return padded.flatten(2).gather(2, index).view_as(x)

@@ -185,44 +185,34 @@ class MetaBCPolicy(DemoConditionedPolicy):
     # LeRobot interface.
 
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
-        """Meta-training loss of a batch with frames t and t+1 (see the class docstring).
+        """Meta-training loss of a batch of windows: the action head is adapted once per task of the batch
+        and the task's states give the outer loss (see the class docstring).
 
         Args:
             batch: as for :meth:`DemoConditionedPolicy.forward`.
         """
         self._adapted_cache.clear()  # weights change: adapted parameters cached for evaluation are stale
         cfg = self.config
-        b = batch[OBS_STATE].shape[0]
-        emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x.flatten(0, 1))
-        emb_p, emb_crp = emb_p.view(b, 2, -1), emb_crp.view(b, 2, -1)
-        out_inv = self.actor.inverse(emb_p[:, 0], emb_crp[:, 0], emb_p[:, 1], emb_crp[:, 1])
-        step = self._step_from_timestamp(batch["timestamp"])
-        act_mask = ~batch[f"{ACTION}_is_pad"][:, 0]
-        inv_mask = act_mask & ~batch[f"{cfg.rgb_key}_is_pad"][:, 1]
-        tasks, episodes = list(batch["task"]), batch["episode_index"].tolist()
-        loss = emb_p.new_zeros(())
+        s = self._playout_states(batch)
+        real = s.act_mask.sum().clamp(min=1).item()
+        loss = s.emb_p.new_zeros(())
         metrics: dict[str, float] = {}
-        for task in dict.fromkeys(tasks):
-            rows = [i for i, t in enumerate(tasks) if t == task]
-            exclude = [episodes[i] for i in rows] if self._exclude_own_episode else []
+        for task in dict.fromkeys(s.tasks):
+            rows = [i for i, t in enumerate(s.tasks) if t == task]
+            exclude = sorted({s.episodes[i] for i in rows} - {None})
             demos = self.demo_transitions(self.demo_bank.sample(task, cfg.n_demos, self._rng, exclude))
             params, pre_loss = self.adapt(demos, cfg.inner_steps, cfg.first_order)
-            idx = torch.tensor(rows, device=emb_p.device)
+            idx = torch.tensor(rows, device=s.emb_p.device)
             out_act = functional_call(
-                _ActorAct(self.actor),
-                params,
-                (emb_p[idx, 0], emb_crp[idx, 0], batch[OBS_STATE][idx, 0], None, step[idx]),
+                _ActorAct(self.actor), params, (s.emb_p[idx], s.emb_crp[idx], s.state[idx], None, s.step[idx])
             )
             task_loss, terms = actor_losses(
-                out_act,
-                _rows(out_inv, idx),
-                batch[ACTION][idx, 0],
-                act_mask[idx],
-                inv_mask[idx],
-                cfg.lambda_pos,
-                cfg.lambda_g,
-            )
-            weight = len(rows) / b
+                out_act, _rows(s.out_inv, idx), s.action[idx], s.act_mask[idx], s.inv_mask[idx],
+                cfg.lambda_pos, cfg.lambda_g,
+            )  # fmt: skip
+            weight = (
+                s.act_mask[idx].sum().item() / real
+            )  # so the loss is the mean over the batch's real states
             loss = loss + weight * task_loss
             for name, value in {**terms, "inner_loss_pre_adapt": pre_loss.item()}.items():
                 metrics[name] = metrics.get(name, 0.0) + weight * value
