@@ -1,13 +1,21 @@
-"""Training throughput: SCAN (cpu preset, K=5) vs LeRobot ACT on the same LeRobotDataset and image size.
+"""Training throughput, data loading included: playout states per second of every policy type on one dataset.
 
-Both policies are built by LeRobot's own factories (``lerobot_scan.training.make_training_setup``) and run
-forward + backward + Adam step on the same preprocessed batches (each policy's own delta timestamps), fetched
-before timing so data loading is not counted. Steps of the two policies alternate so machine load hits both
-alike; the medians over ``--repeats`` steps are compared. Target: SCAN >= 0.5x ACT samples/s.
+Every policy is built by LeRobot's own factories (``lerobot_scan.training.make_training_setup``) and trained
+as ``lerobot-train`` trains it: a shuffling DataLoader with ``--num-workers`` processes over the dataset with
+the policy's delta timestamps, the preprocessor, forward + backward + Adam step. A step's time runs from
+asking the loader for a batch to the end of the optimiser step, so a data path that cannot keep up shows.
+Each policy sees ``--states`` playout states per step: windows of ``train_window`` states for the
+demo-conditioned types (batch = states / W), single states for ACT and for ``scan_w1`` (SCAN without
+windows, the training path before them). Policies run one after the other (DataLoader workers would
+otherwise share the cores); medians over ``--repeats`` steps. Targets: SCAN >= 0.5x BC and >= 10x scan_w1.
 
-    .venv/bin/python benchmarks/train.py                       # synthetic 64 px dataset, 4 tasks
-    .venv/bin/python benchmarks/train.py --root data/pp_base_panda --repo-id local/scan_pp_base_panda
-    .venv/bin/python benchmarks/train.py --baselines           # also BC, TaskEmb, TANet, meta-BC
+The default dataset is synthetic with 37 tasks (the number of distinct environments that made SCAN's
+demo encoding dominate), 6 episodes each, ~40 frames, 64 px; ``--root`` times a real dataset instead:
+
+    .venv/bin/python benchmarks/train.py --threads 1
+    .venv/bin/python benchmarks/train.py --threads 1 --root data/pp_base_panda_dart \\
+        --repo-id local/scan_pp_base_panda_dart --demo-root data/pp_base_ur5e \\
+        --demo-repo-id local/scan_pp_base_ur5e
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ from pathlib import Path
 import torch
 from lerobot.configs import PreTrainedConfig
 from lerobot.policies.act.configuration_act import ACTConfig
+from lerobot.utils.constants import ACTION
 
 from lerobot_scan.policies.bc.configuration_bc import BCConfig
 from lerobot_scan.policies.metabc.configuration_metabc import MetaBCConfig
@@ -28,28 +37,66 @@ from lerobot_scan.policies.scan.configuration_scan import ScanConfig
 from lerobot_scan.policies.tanet.configuration_tanet import TANetConfig
 from lerobot_scan.policies.taskemb.configuration_taskemb import TaskEmbConfig
 from lerobot_scan.synthetic import make_synthetic_dataset
-from lerobot_scan.training import TrainingSetup, make_training_setup
+from lerobot_scan.training import make_training_setup
 
 
-def step_seconds(setup: TrainingSetup, optim: torch.optim.Optimizer, batch: dict) -> float:
-    start = time.perf_counter()
-    loss, _ = setup.policy.forward(batch)
-    optim.zero_grad()
-    loss.backward()
-    optim.step()
-    return time.perf_counter() - start
+def policy_configs(
+    window: int, demo_root: str | None, demo_repo_id: str | None
+) -> dict[str, PreTrainedConfig]:
+    """SCAN, the baselines (cpu preset, K = 5, windows of ``window``), SCAN without windows, and ACT."""
+    common = dict(device="cpu", push_to_hub=False, preset="cpu", n_demos=5, train_window=window,
+                  demo_root=demo_root, demo_repo_id=demo_repo_id)  # fmt: skip
+    return {
+        "scan": ScanConfig(**common),
+        "tanet": TANetConfig(**common),
+        "taskemb": TaskEmbConfig(**common),
+        "bc": BCConfig(**common),
+        "metabc_daml": MetaBCConfig(**common, algorithm="daml"),
+        "scan_w1": ScanConfig(**{**common, "train_window": 1}),
+        "act": ACTConfig(device="cpu", push_to_hub=False, pretrained_backbone_weights=None),
+    }
+
+
+def time_policy(cfg: PreTrainedConfig, repo_id: str, root: Path, states: int, args) -> tuple[float, float]:
+    """Median seconds per step and the mean number of real (unpadded) states per step."""
+    window = getattr(cfg, "train_window", 1)
+    setup = make_training_setup(
+        cfg, repo_id, root, max(1, states // window), seed=0, num_workers=args.num_workers
+    )
+    optim = torch.optim.Adam(setup.policy.get_optim_params(), lr=1e-4)
+    setup.policy.train()
+    batches = setup.batches()
+    times, real = [], []
+    for i in range(args.warmup + args.repeats):
+        start = time.perf_counter()
+        batch = next(batches)
+        loss, _ = setup.policy.forward(batch)
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+        if i >= args.warmup:
+            times.append(time.perf_counter() - start)
+            pad = batch[f"{ACTION}_is_pad"]
+            real.append(float((~pad[:, :window]).sum()) if window > 1 else float(pad.shape[0]))
+    return statistics.median(times), statistics.mean(real)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--root", type=Path, default=None, help="dataset folder (default: synthetic)")
+    parser.add_argument(
+        "--root", type=Path, default=None, help="dataset folder (default: synthetic, 37 tasks)"
+    )
     parser.add_argument("--repo-id", default="local/scan_synthetic")
-    parser.add_argument("--batch-size", type=int, default=8)
-    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--demo-root", default=None, help="demo dataset (default: the training dataset)")
+    parser.add_argument("--demo-repo-id", default=None)
+    parser.add_argument("--states", type=int, default=64, help="playout states per step")
+    parser.add_argument("--window", type=int, default=16, help="train_window of the demo-conditioned types")
+    parser.add_argument("--num-workers", type=int, default=1, help="DataLoader processes (lerobot-train's)")
+    parser.add_argument("--repeats", type=int, default=8)
     parser.add_argument("--warmup", type=int, default=2)
-    parser.add_argument("--baselines", action="store_true", help="also time the baselines (see below)")
+    parser.add_argument("--only", nargs="*", default=None, help="subset of the policies")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
     args = parser.parse_args()
     if args.threads:
@@ -60,55 +107,28 @@ def main() -> None:
         root = args.root
         if root is None:
             root = Path(tmp) / "synthetic"
-            make_synthetic_dataset(root, n_tasks=4, episodes_per_task=6, episode_length=30, image_size=64)
-        configs = {
-            "scan": ScanConfig(device="cpu", push_to_hub=False, preset="cpu", n_demos=5),
-            "act": ACTConfig(device="cpu", push_to_hub=False, pretrained_backbone_weights=None),
-        }
-        if args.baselines:
-            configs.update(baseline_configs())
-        setups = {
-            name: make_training_setup(cfg, args.repo_id, root, args.batch_size)
-            for name, cfg in configs.items()
-        }
-        n = args.warmup + args.repeats
-        batches = {name: [next(s.batches()) for _ in range(n)] for name, s in setups.items()}
-        optims = {name: torch.optim.Adam(s.policy.get_optim_params(), lr=1e-4) for name, s in setups.items()}
-        times: dict[str, list[float]] = {name: [] for name in setups}
-        for s in setups.values():
-            s.policy.train()
-        for i in range(n):
-            for name, s in setups.items():
-                dt = step_seconds(s, optims[name], batches[name][i])
-                if i >= args.warmup:
-                    times[name].append(dt)
+            make_synthetic_dataset(root, n_tasks=37, episodes_per_task=6, episode_length=38, image_size=64)
+        configs = policy_configs(args.window, args.demo_root, args.demo_repo_id)
+        results = {}
+        for name, cfg in configs.items():
+            if args.only and name not in args.only:
+                continue
+            seconds, real = time_policy(cfg, args.repo_id, root, args.states, args)
+            results[name] = (seconds, real, real / seconds)
+            print(f"  {name}: {seconds:.3f} s/step, {real / seconds:.1f} states/s", flush=True)
 
-    rate = {name: args.batch_size / statistics.median(ts) for name, ts in times.items()}
-    scan = setups["scan"].policy.config
-    print(f"dataset {args.repo_id} ({root if args.root else 'synthetic 4 tasks x 6 eps x ~30 frames'}), "
-          f"image {scan.image_size} px, batch {args.batch_size}, {args.repeats} timed steps, "
-          f"{torch.get_num_threads()} threads")  # fmt: skip
-    print(f"{'policy':<11} {'median s/step':>14} {'samples/s':>10} {'x SCAN':>7}")
-    for name, ts in times.items():
-        ratio = rate[name] / rate["scan"]
-        print(f"{name:<11} {statistics.median(ts):>14.3f} {rate[name]:>10.2f} {ratio:>7.2f}")
-    print(f"SCAN/ACT samples/s ratio: {rate['scan'] / rate['act']:.2f} (target >= 0.5)")
-
-
-# Baselines of the SCAN paper ("Compared Baselines"), timed with `--baselines` on the same data, image size
-# and K as SCAN; meta-BC's step includes its inner loop (one second-order step on the action head per task).
-
-
-def baseline_configs() -> dict[str, PreTrainedConfig]:
-    """BC, TaskEmb, TANet and meta-BC (MAML and DAML) with SCAN's cpu preset and K = 5."""
-    common = dict(device="cpu", push_to_hub=False, preset="cpu", n_demos=5)
-    return {
-        "bc": BCConfig(**common),
-        "taskemb": TaskEmbConfig(**common),
-        "tanet": TANetConfig(**common),
-        "metabc_maml": MetaBCConfig(**common, algorithm="maml"),
-        "metabc_daml": MetaBCConfig(**common, algorithm="daml"),
-    }
+    source = root if args.root else "synthetic: 37 tasks x 6 episodes x 38-42 frames, 64 px"
+    print(f"dataset {args.repo_id} ({source}); {args.states} states/step, W = {args.window}, "
+          f"{args.num_workers} DataLoader worker(s), {torch.get_num_threads()} torch thread(s), "
+          f"median of {args.repeats} steps")  # fmt: skip
+    print(f"{'policy':<12} {'s/step':>7} {'real states':>12} {'states/s':>9} {'x BC':>6}")
+    bc = results.get("bc", (0, 0, float("nan")))[2]
+    for name, (seconds, real, rate) in results.items():
+        print(f"{name:<12} {seconds:>7.3f} {real:>12.1f} {rate:>9.1f} {rate / bc:>6.2f}")
+    if {"scan", "bc", "scan_w1"} <= results.keys():
+        scan = results["scan"][2]
+        print(f"SCAN/BC {scan / bc:.2f} (target >= 0.5); SCAN windows / SCAN single states "
+              f"{scan / results['scan_w1'][2]:.1f}x (target >= 10)")  # fmt: skip
 
 
 if __name__ == "__main__":
