@@ -1,0 +1,170 @@
+"""`scan-checkpoint-eval`: closed-loop success of every checkpoint of a `lerobot-train` run, to choose a
+checkpoint (and a recipe) by what the policy does rather than by its loss.
+
+Each checkpoint ``<train-dir>/checkpoints/<step>`` is evaluated K-shot (`FewShotRun`, i.e. the real
+`lerobot-eval`) on named validation sets, e.g. held-out trial seeds of base (training) environments, which
+measures fitting, and a subset of novel environments, which measures generalisation. Results go to
+``<train-dir>/val/<step>/<set>/`` (resumable like `scan-fewshot-eval`), the curve (success and stage success
+vs training states) to ``<train-dir>/val/curve.json`` and ``curve.png``, and the best checkpoint by the first
+set's success (ties: its stage success, then the other sets') to ``best.json``. ``--watch`` keeps evaluating
+new checkpoints while the training runs, until the one of ``--until-step`` is done.
+
+    scan-checkpoint-eval --train-dir outputs/train_scan --set novel=data/pp_novel_ur5e:3,7,18,22 \\
+        --set base=data/pp_base_ur5e:0,13 --episodes-per-env 2 --seed 2000 --watch --until-step 30000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from gym_scan.bowls import ENVIRONMENTS
+from gym_scan.collect import parse_env_indices
+from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun
+from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
+
+
+def parse_set(text: str) -> tuple[str, Path, str]:
+    """ "name=demo_root:env_indices" -> (name, demo_root, env_indices)."""
+    name, sep, rest = text.partition("=")
+    root, sep2, envs = rest.rpartition(":")
+    if not (sep and sep2 and name and root and envs):
+        raise argparse.ArgumentTypeError(f"--set must look like name=DEMO_ROOT:ENV_INDICES, got {text!r}")
+    return name, Path(root), envs
+
+
+def finished_checkpoints(train_dir: Path) -> list[tuple[int, Path]]:
+    """(step, pretrained_model) of checkpoints that lerobot-train has finished writing (their training
+    state, saved after the model, exists)."""
+    found = []
+    for path in sorted((train_dir / "checkpoints").glob("[0-9]*")):
+        if (path / "training_state" / "training_step.json").exists():
+            found.append((int(path.name), path / "pretrained_model"))
+    return found
+
+
+def states_per_step(checkpoint: Path) -> int:
+    """Playout states per training step: batch size x the policy's window."""
+    cfg = json.loads((checkpoint / "train_config.json").read_text())
+    return int(cfg["batch_size"]) * int(cfg["policy"].get("train_window", 1))
+
+
+def evaluate(args: argparse.Namespace, step: int, checkpoint: Path) -> dict[str, Any]:
+    """Every validation set on one checkpoint; the split of a set is read from its demo dataset's name."""
+    row: dict[str, Any] = {"step": step, "states": step * states_per_step(checkpoint), "sets": {}}
+    for name, root, envs in args.set:
+        split = "novel" if "novel" in root.name else "base"
+        run = FewShotRun(
+            policy_path=checkpoint,
+            task=args.task,
+            demo_root=root,
+            split=split,
+            env_indices=list(parse_env_indices(envs, len(ENVIRONMENTS[split]))),
+            episodes_per_env=args.episodes_per_env,
+            seed=args.seed,
+        )
+        info = run.run(args.shots, args.train_dir / "val" / f"{step:06d}" / name)
+        summary = summarize_eval_info(info, NUM_STAGES[args.task])
+        row["sets"][name] = {k: summary[k] for k in ("success_mean", "success_std", "stage_success_mean")}
+        print(f"[scan-checkpoint-eval] step {step} {name}: success {100 * summary['success_mean']:.1f}%, "
+              f"stages {[round(100 * s, 1) for s in summary['stage_success_mean']]}", flush=True)  # fmt: skip
+    return row
+
+
+def best_row(rows: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
+    def key(row: dict[str, Any]) -> tuple[float, ...]:
+        first = row["sets"][names[0]]
+        rest = [row["sets"][n]["success_mean"] for n in names[1:]]
+        return (first["success_mean"], sum(first["stage_success_mean"]), *rest)
+
+    return max(rows, key=key)
+
+
+def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    states = [r["states"] / 1000 for r in rows]
+    for i, name in enumerate(rows[0]["sets"]):
+        colour = f"C{i}"
+        ax.plot(states, [100 * r["sets"][name]["success_mean"] for r in rows], "o-", color=colour,
+                label=f"{name}: success")  # fmt: skip
+        ax.plot(states, [100 * r["sets"][name]["stage_success_mean"][0] for r in rows], "x--", color=colour,
+                alpha=0.6, label=f"{name}: first stage")  # fmt: skip
+    ax.set_xlabel("training states (thousands)")
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 100)
+    ax.set_title(title, fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="scan-checkpoint-eval", description=__doc__.splitlines()[0])
+    p.add_argument("--train-dir", required=True, type=Path, help="lerobot-train --output_dir")
+    p.add_argument("--task", default="ScanPickPlace-v0", choices=sorted(NUM_STAGES))
+    p.add_argument("--set", action="append", type=parse_set, required=True,
+                   help="name=DEMO_ROOT:ENV_INDICES; the first set chooses the best checkpoint")  # fmt: skip
+    p.add_argument("--shots", type=int, default=5)
+    p.add_argument("--episodes-per-env", type=int, default=2)
+    p.add_argument("--seed", type=int, default=2000, help="trial seeds (keep them apart from the test's)")
+    p.add_argument("--watch", action="store_true", help="keep evaluating new checkpoints")
+    p.add_argument("--until-step", type=int, default=None, help="with --watch: stop after this step")
+    p.add_argument("--poll-s", type=float, default=60.0)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    names = [name for name, _, _ in args.set]
+    val = args.train_dir / "val"
+    curve_path = val / "curve.json"
+    rows = {r["step"]: r for r in json.loads(curve_path.read_text())["rows"]} if curve_path.exists() else {}
+    while True:
+        for step, checkpoint in finished_checkpoints(args.train_dir):
+            if step in rows:
+                continue
+            rows[step] = evaluate(args, step, checkpoint)
+            ordered = [rows[s] for s in sorted(rows)]
+            best = best_row(ordered, names)
+            payload = {"task": args.task, "shots": args.shots, "episodes_per_env": args.episodes_per_env,
+                       "seed": args.seed, "sets": {n: {"demo_root": str(r), "env_indices": e}
+                                                   for n, r, e in args.set},
+                       "rows": ordered, "best_step": best["step"]}  # fmt: skip
+            write_json_atomic(curve_path, payload)
+            write_json_atomic(
+                val / "best.json", {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}"}
+            )
+            plot_curve(
+                ordered,
+                val / "curve.png",
+                f"{args.train_dir.name}: K={args.shots}, {args.episodes_per_env} trials/env",
+            )
+        done = args.until_step is not None and args.until_step in rows
+        if not args.watch or done:
+            break
+        time.sleep(args.poll_s)
+    if not rows:
+        print(
+            f"[scan-checkpoint-eval] no finished checkpoint under {args.train_dir / 'checkpoints'}",
+            file=sys.stderr,
+        )
+        return 1
+    print(
+        f"[scan-checkpoint-eval] best step {best_row([rows[s] for s in sorted(rows)], names)['step']}; "
+        f"curve: {curve_path}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
