@@ -129,3 +129,12 @@ def get_environment(split: str, env_index: int) -> Environment:
     if isinstance(env_index, bool) or not isinstance(env_index, int) or not 0 <= env_index < len(envs):
         raise ValueError(f"Unknown env_index {env_index!r} for split {split!r}; valid: 0..{len(envs) - 1}")
     return envs[env_index]
+
+
+def reverse_environment(env: Environment) -> Environment:
+    """The environment with the same two bowls (the same scene) and the other one as the target: the target
+    sits in the opposite slot, so only demonstrations can tell the two apart."""
+    for other in ENVIRONMENTS[env.split]:
+        if other.target == env.distractor and other.distractor == env.target:
+            return other
+    raise ValueError(f"{env.env_id} has no reverse environment")

@@ -6,6 +6,10 @@ novel environment, conditioned on K demonstrations per environment that the poli
 are then reduced to the paper's "mean ± std over environments" plus per-stage success, written to
 `<output-dir>/results.json` and plotted to `<output-dir>/results.png`.
 
+``--swap-demos`` is the control of a demo-reading policy: every environment is conditioned on the demos of its
+reverse environment (same scene, the other bowl as target; see :mod:`lerobot_scan.protocol.swap`).
+Success is also split by the target's slot (front / rear), which the scene alone cannot tell.
+
 Resumable: a finished K keeps its `k<K>/eval_info.json` and is not run again; an interrupted one is rerun from
 scratch in a `.partial` folder, so a folder without `.partial` is always complete.
 """
@@ -21,9 +25,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gym_scan.bowls import ENVIRONMENTS
+from gym_scan.bowls import ENVIRONMENTS, get_environment
 from gym_scan.collect import parse_env_indices
 from lerobot_scan.protocol.report import format_mean_std, summarize_eval_info, write_json_atomic
+from lerobot_scan.protocol.swap import write_swapped_demos
 
 NUM_STAGES = {"ScanPickPlace-v0": 2, "ScanPickPlacePush-v0": 3}
 
@@ -50,9 +55,11 @@ class FewShotRun:
     seed: int = 1000
     max_episode_steps: int = 100
     device: str = "cpu"
+    workers: int = 1  # parallel lerobot-eval processes over disjoint environment subsets
 
-    def command(self, shots: int, output_dir: Path) -> list[str]:
-        """The `lerobot-eval` command line of one K-shot run."""
+    def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
+        """The `lerobot-eval` command line of one K-shot run over ``env_indices`` (default: the run's)."""
+        env_indices = self.env_indices if env_indices is None else env_indices
         cmd = [
             console_script("lerobot-eval"),
             f"--policy.path={self.policy_path}",
@@ -72,8 +79,8 @@ class FewShotRun:
         ]
         if self.demo_repo_id:
             cmd.append(f"--policy.demo_repo_id={self.demo_repo_id}")
-        if self.env_indices is not None:
-            cmd.append(f"--env.env_indices=[{','.join(map(str, self.env_indices))}]")
+        if env_indices is not None:
+            cmd.append(f"--env.env_indices=[{','.join(map(str, env_indices))}]")
         return cmd
 
     def run(self, shots: int, output_dir: Path) -> dict[str, Any]:
@@ -84,14 +91,49 @@ class FewShotRun:
             return json.loads(info_path.read_text())
         partial = output_dir.with_name(output_dir.name + ".partial")
         shutil.rmtree(partial, ignore_errors=True)
-        cmd = self.command(shots, partial)
-        print("[scan-fewshot-eval] " + " ".join(cmd), flush=True)
-        subprocess.run(cmd, check=True)
+        indices = (
+            self.env_indices if self.env_indices is not None else list(range(len(ENVIRONMENTS[self.split])))
+        )
+        chunks = [indices[i :: self.workers] for i in range(min(self.workers, len(indices)))]
+        if len(chunks) == 1:
+            cmds = [(self.command(shots, partial), partial)]
+        else:  # one lerobot-eval per worker on its own environments; each trial's seed is unchanged
+            cmds = [
+                (self.command(shots, partial / f"part{i}", c), partial / f"part{i}")
+                for i, c in enumerate(chunks)
+            ]
+        procs = []
+        for cmd, _ in cmds:
+            print("[scan-fewshot-eval] " + " ".join(cmd), flush=True)
+            procs.append(subprocess.Popen(cmd))
+        codes = [proc.wait() for proc in procs]
+        if any(codes):
+            raise subprocess.CalledProcessError(max(codes), cmds[codes.index(max(codes))][0])
+        if len(cmds) > 1:
+            parts = [json.loads((out / "eval_info.json").read_text()) for _, out in cmds]
+            write_json_atomic(partial / "eval_info.json", merge_eval_infos(parts))
         # lerobot-eval recorded its video paths inside the .partial folder: point them at the final one.
         partial_info = partial / "eval_info.json"
         partial_info.write_text(partial_info.read_text().replace(f"{partial}/", f"{output_dir}/"))
         partial.rename(output_dir)
         return json.loads(info_path.read_text())
+
+
+def merge_eval_infos(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """One eval_info from `lerobot-eval` runs over disjoint environments: per-task entries concatenated
+    (sorted by environment) and the overall success and reward recomputed over all episodes."""
+    per_task = sorted((e for p in parts for e in p["per_task"]), key=lambda e: int(e["task_id"]))
+    successes = [float(x) for e in per_task for x in e["metrics"]["successes"]]
+    rewards = [float(x) for e in per_task for x in e["metrics"]["sum_rewards"]]
+    return {
+        "per_task": per_task,
+        "overall": {
+            "pc_success": 100 * sum(successes) / max(1, len(successes)),
+            "avg_sum_reward": sum(rewards) / max(1, len(rewards)),
+            "n_episodes": len(successes),
+            "eval_s": max(p["overall"].get("eval_s", 0.0) for p in parts),
+        },
+    }
 
 
 def plot_results(results: dict[str, Any], path: Path) -> None:
@@ -134,15 +176,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-indices", default="all", help='"all" or e.g. "0-7,12"')
     p.add_argument("--episodes-per-env", type=int, default=20, help="trials per environment (paper: 20)")
     p.add_argument("--batch-size", type=int, default=1, help="parallel envs per lerobot-eval batch")
+    p.add_argument("--workers", type=int, default=1, help="parallel lerobot-eval processes (one per core)")
     p.add_argument("--seed", type=int, default=1000, help="seeds the trials and the choice of demos")
     p.add_argument("--max-episode-steps", type=int, default=100, help="trial length limit (paper: 100)")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--swap-demos", action="store_true", help="condition each env on its reverse env's demos")
     p.add_argument("--output-dir", type=Path, default=Path("outputs/fewshot_eval"))
     return p
 
 
+def by_slot(summary: dict[str, Any], split: str) -> dict[str, float]:
+    """Mean success over the environments whose target sits in the front and in the rear slot."""
+    rates: dict[str, list[float]] = {"front": [], "rear": []}
+    for env, entry in summary["per_env"].items():
+        rates[get_environment(split, int(env)).target_slot].append(entry["success_rate"])
+    return {slot: sum(r) / len(r) for slot, r in rates.items() if r}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.swap_demos:
+        args.demo_root = write_swapped_demos(
+            args.demo_root, args.output_dir / "swapped_demos", args.task, args.split
+        )
     results: dict[str, Any] = {
         "task": args.task,
         "policy_path": str(args.policy_path),
@@ -150,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         "split": args.split,
         "episodes_per_env": args.episodes_per_env,
         "seed": args.seed,
+        "swapped_demos": args.swap_demos,
         "shots": {},
     }
     run = FewShotRun(
@@ -164,14 +221,17 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         max_episode_steps=args.max_episode_steps,
         device=args.device,
+        workers=max(1, args.workers),
     )
     for shots in args.shots:
         summary = summarize_eval_info(run.run(shots, args.output_dir / f"k{shots}"), NUM_STAGES[args.task])
+        summary["success_by_slot"] = by_slot(summary, args.split)
         results["shots"][str(shots)] = summary
         stages = ", ".join(f"{100 * s:.1f}%" for s in summary["stage_success_mean"])
         print(
             f"[scan-fewshot-eval] K={shots}: success {format_mean_std(summary)} over {summary['n_envs']} "
-            f"envs ({summary['n_episodes']} episodes); stages reached: {stages}"
+            f"envs ({summary['n_episodes']} episodes); stages reached: {stages}; by target slot: "
+            + ", ".join(f"{slot} {100 * r:.1f}%" for slot, r in summary["success_by_slot"].items())
         )
     write_json_atomic(args.output_dir / "results.json", results)
     plot_results(results, args.output_dir / "results.png")
