@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+import torch
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
@@ -181,3 +182,27 @@ def test_video_storage_loads_with_pyav_and_matches_images(datasets: dict[str, Pa
         assert np.array_equal(decoded["action"], reference["action"])
         for key in (FRONT_KEY, CROP_KEY, DEPTH_KEY):
             assert (decoded[key] - reference[key]).abs().mean() < 0.05  # lossy AV1, same frame
+
+
+def test_swapped_demos_carry_the_reverse_environments_tasks(
+    datasets: dict[str, Path], tmp_path: Path
+) -> None:
+    """The swap control's dataset: env (a, b)'s episodes are labelled with (b, a)'s task, frames unchanged."""
+    from gym_scan.bowls import get_environment, reverse_environment
+    from gym_scan.tasks import get_task
+    from lerobot_scan.policies.common.demos import DemoBank
+    from lerobot_scan.protocol.swap import write_swapped_demos
+
+    swapped = write_swapped_demos(datasets["ur5e"], tmp_path / "swapped", "ScanPickPlace-v0", "base")
+    keys = ("local/test", "observation.images.front", None, 4)
+    original, bank = DemoBank(keys[0], datasets["ur5e"], *keys[1:]), DemoBank(keys[0], swapped, *keys[1:])
+    describe = get_task("pp").describe
+    for index in (0, 1):
+        env = get_environment("base", index)
+        reverse = reverse_environment(env)
+        assert reverse.target == env.distractor and reverse.target_slot != env.target_slot
+        episodes = original.episodes_of(describe(env))
+        assert bank.episodes_of(describe(reverse)) == episodes
+        assert torch.equal(bank.frames(episodes[0]), original.frames(episodes[0]))
+    assert describe(get_environment("base", 0)) not in bank.tasks
+    assert not (tmp_path / "swapped.partial").exists()

@@ -54,3 +54,40 @@ def test_suboptimal_expert_succeeds_and_takes_longer() -> None:
             total += len(stages) - 1
         lengths[suboptimal] = total
     assert lengths[True] > lengths[False]
+
+
+def test_noise_injected_rollout_succeeds_and_is_seeded() -> None:
+    """DART collection: perturbed execution, the expert's own action recorded, deterministic per seed."""
+    from gym_scan.collect import rollout as collect_rollout
+
+    env = gym.make("ScanPickPlace-v0", render_obs=False)
+    clean, clean_info = collect_rollout(env, 3, False)
+    noisy, info = collect_rollout(env, 3, False, action_noise=0.01, gripper_flip=0.01)
+    again, _ = collect_rollout(env, 3, False, action_noise=0.01, gripper_flip=0.01)
+    assert clean_info["is_success"] and info["is_success"]
+    assert noisy["state"].shape != clean["state"].shape or not np.allclose(noisy["state"], clean["state"])
+    np.testing.assert_array_equal(noisy["action"], again["action"])
+    # Recorded labels are the expert's: positions step at most max_step (3 cm) from the executed command,
+    # which is itself within a few noise std of the previous label, and gripper labels are 0 or 1.
+    assert set(np.unique(noisy["action"][:, 3])) <= {0.0, 1.0}
+    assert np.abs(np.diff(noisy["action"][:, :3], axis=0)).max() < 0.03 + 5 * 0.01
+
+
+def test_expert_grasps_again_after_a_drop() -> None:
+    """If the cube leaves the gripper during the transfer, the plan goes back to it and still succeeds."""
+    env = gym.make("ScanPickPlace-v0", render_obs=False, env_index=5)
+    obs, info = env.reset(seed=0)
+    expert = gym_scan.ScriptedExpert(env)
+    dropped, steps, done = 0, 0, False
+    while not done:
+        action = expert.act(obs)
+        if info["stage"] >= 1 and dropped < 3:  # picked: open the gripper for 3 steps, dropping it
+            action = np.array([*action[:3], 1.0], dtype=np.float32)
+            expert.executed(action)
+            dropped += 1
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        done = terminated or truncated
+    assert dropped == 3 and info["is_success"], info
+    clean_info, stages = rollout(env, gym_scan.ScriptedExpert(env), 0, 5)
+    assert clean_info["is_success"] and steps > len(stages) - 1

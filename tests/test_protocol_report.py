@@ -61,3 +61,18 @@ def test_write_json_atomic_leaves_no_temp(tmp_path):
     write_json_atomic(path, {"a": 1})
     assert json.loads(path.read_text()) == {"a": 1}
     assert list(path.parent.iterdir()) == [path]
+
+
+def test_merged_eval_infos_and_slot_split():
+    from lerobot_scan.protocol.fewshot_eval import by_slot, merge_eval_infos
+
+    parts = [_eval_info({1: ([True, False], [2, 1])}), _eval_info({0: ([True, True], [2, 2])})]
+    for part, seconds in zip(parts, (3.0, 5.0), strict=True):
+        part["overall"] = {"eval_s": seconds}
+    merged = merge_eval_infos(parts)
+    assert [e["task_id"] for e in merged["per_task"]] == [0, 1]
+    assert merged["overall"]["pc_success"] == 75.0 and merged["overall"]["n_episodes"] == 4
+    summary = summarize_eval_info(merged, num_stages=2)
+    # Base env 0 = (bowl 0, bowl 1): target in front; env 1 = (bowl 0, bowl 2): also front.
+    assert by_slot(summary, "base") == {"front": 0.75}
+    assert by_slot(summarize_eval_info(_eval_info({10: ([True], [2])}), 2), "base") == {"rear": 1.0}
