@@ -26,7 +26,7 @@ def run(args: list[str], cwd: Path) -> str:
 def collected(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("data") / "pp_novel_panda"
     run([str(BIN / "gym-scan-collect"), "--task", "pp", "--split", "novel", "--robot", "panda",
-         "--env-indices", "0", "--episodes-per-env", "2", "--workers", "1", "--root", str(root)],
+         "--env-indices", "0,7", "--episodes-per-env", "2", "--workers", "1", "--root", str(root)],
         cwd=root.parent)  # fmt: skip
     return root
 
@@ -66,6 +66,23 @@ def test_train_then_eval(collected, tmp_path):
     assert summary["n_envs"] == 1 and summary["n_episodes"] == 2 and 0.0 <= summary["success_mean"] <= 1.0
     assert len(summary["stage_success_mean"]) == 2 and (fewshot_dir / "results.png").stat().st_size > 0
     assert "reusing" in run(fewshot, cwd=tmp_path) and "K=1: success" in out  # a rerun reuses finished K
+
+    # Two lerobot-eval workers over disjoint envs, merged; and the swap control (env 7 is env 0 reversed).
+    swap_dir = tmp_path / "swap"
+    run([*fewshot[:3], "--shots", "1", "--env-indices=0,7", "--episodes-per-env=1", "--max-episode-steps=3",
+         "--workers=2", "--swap-demos", f"--output-dir={swap_dir}"], cwd=tmp_path)  # fmt: skip
+    swapped = json.loads((swap_dir / "results.json").read_text())
+    assert swapped["swapped_demos"] and swapped["shots"]["1"]["n_envs"] == 2
+    assert set(swapped["shots"]["1"]["success_by_slot"]) == {"front", "rear"}
+    assert (swap_dir / "swapped_demos" / "meta" / "info.json").exists()
+
+    # Closed-loop validation curve over the run's checkpoints.
+    val = [str(BIN / "scan-checkpoint-eval"), f"--train-dir={train_dir}", f"--set=novel={collected}:0",
+           "--episodes-per-env=1", "--max-episode-steps=3"]  # fmt: skip
+    assert "best step 2" in run(val, cwd=tmp_path)
+    curve = json.loads((train_dir / "val" / "curve.json").read_text())
+    assert [row["step"] for row in curve["rows"]] == [2] and curve["rows"][0]["states"] == 2 * 2 * 16
+    assert (train_dir / "val" / "curve.png").exists() and (train_dir / "val" / "best.json").exists()
 
     # Attention maps and t-SNE of the contexts of one recorded playout.
     vis_dir = tmp_path / "vis"

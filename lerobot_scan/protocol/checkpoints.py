@@ -66,6 +66,7 @@ def evaluate(args: argparse.Namespace, step: int, checkpoint: Path) -> dict[str,
             env_indices=list(parse_env_indices(envs, len(ENVIRONMENTS[split]))),
             episodes_per_env=args.episodes_per_env,
             seed=args.seed,
+            max_episode_steps=args.max_episode_steps,
         )
         info = run.run(args.shots, args.train_dir / "val" / f"{step:06d}" / name)
         summary = summarize_eval_info(info, NUM_STAGES[args.task])
@@ -117,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shots", type=int, default=5)
     p.add_argument("--episodes-per-env", type=int, default=2)
     p.add_argument("--seed", type=int, default=2000, help="trial seeds (keep them apart from the test's)")
+    p.add_argument("--max-episode-steps", type=int, default=100, help="trial length limit (paper: 100)")
     p.add_argument("--watch", action="store_true", help="keep evaluating new checkpoints")
     p.add_argument("--until-step", type=int, default=None, help="with --watch: stop after this step")
     p.add_argument("--poll-s", type=float, default=60.0)
