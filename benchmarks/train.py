@@ -41,15 +41,19 @@ from lerobot_scan.training import make_training_setup
 
 
 def policy_configs(
-    window: int, demo_root: str | None, demo_repo_id: str | None
+    window: int, demo_root: str | None, demo_repo_id: str | None, demo_frames: int | None = None
 ) -> dict[str, PreTrainedConfig]:
-    """SCAN, the baselines (cpu preset, K = 5, windows of ``window``), SCAN without windows, and ACT."""
+    """SCAN, the baselines (cpu preset, K = 5, windows of ``window``), SCAN without windows, and ACT.
+    ``demo_frames`` overrides the preset's demo length (TaskEmb keeps its first and last frame)."""
     common = dict(device="cpu", push_to_hub=False, preset="cpu", n_demos=5, train_window=window,
                   demo_root=demo_root, demo_repo_id=demo_repo_id)  # fmt: skip
+    taskemb = dict(common)
+    if demo_frames is not None:
+        common["max_demo_frames"] = demo_frames
     return {
         "scan": ScanConfig(**common),
         "tanet": TANetConfig(**common),
-        "taskemb": TaskEmbConfig(**common),
+        "taskemb": TaskEmbConfig(**taskemb),
         "bc": BCConfig(**common),
         "metabc_daml": MetaBCConfig(**common, algorithm="daml"),
         "scan_w1": ScanConfig(**{**common, "train_window": 1}),
@@ -93,6 +97,7 @@ def main() -> None:
     parser.add_argument("--demo-repo-id", default=None)
     parser.add_argument("--states", type=int, default=64, help="playout states per step")
     parser.add_argument("--window", type=int, default=16, help="train_window of the demo-conditioned types")
+    parser.add_argument("--demo-frames", type=int, default=None, help="max_demo_frames (default: preset's)")
     parser.add_argument("--num-workers", type=int, default=1, help="DataLoader processes (lerobot-train's)")
     parser.add_argument("--repeats", type=int, default=8)
     parser.add_argument("--warmup", type=int, default=2)
@@ -108,7 +113,7 @@ def main() -> None:
         if root is None:
             root = Path(tmp) / "synthetic"
             make_synthetic_dataset(root, n_tasks=37, episodes_per_task=6, episode_length=38, image_size=64)
-        configs = policy_configs(args.window, args.demo_root, args.demo_repo_id)
+        configs = policy_configs(args.window, args.demo_root, args.demo_repo_id, args.demo_frames)
         results = {}
         for name, cfg in configs.items():
             if args.only and name not in args.only:
@@ -119,6 +124,7 @@ def main() -> None:
 
     source = root if args.root else "synthetic: 37 tasks x 6 episodes x 38-42 frames, 64 px"
     print(f"dataset {args.repo_id} ({source}); {args.states} states/step, W = {args.window}, "
+          f"demo frames {args.demo_frames or 'preset'}, "
           f"{args.num_workers} DataLoader worker(s), {torch.get_num_threads()} torch thread(s), "
           f"median of {args.repeats} steps")  # fmt: skip
     print(f"{'policy':<12} {'s/step':>7} {'real states':>12} {'states/s':>9} {'x BC':>6}")

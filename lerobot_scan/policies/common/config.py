@@ -10,7 +10,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 # preset -> (trunk, image_size, max_demo_frames)
 PRESETS: dict[str, tuple[str, int, int]] = {
-    "cpu": ("small", 64, 20),
+    "cpu": ("small", 64, 10),  # 10 demo frames: 1.7x the states/s of 20 (benchmarks/train.py)
     "paper": ("sa_resnet18", 128, 100),
 }
 
@@ -37,7 +37,7 @@ class DemoConditionedConfig(PreTrainedConfig):
           the episode's end (``*_is_pad``); padded states and pairs are masked out of the losses.
 
     Args:
-        preset: "cpu" (small SA conv trunk, 64 px, 20 demo frames) or "paper" (two SA-ResNet18, 128 px,
+        preset: "cpu" (small SA conv trunk, 64 px, 10 demo frames) or "paper" (two SA-ResNet18, 128 px,
             100 demo frames). Same code path; only the defaults of `trunk`, `image_size` and
             `max_demo_frames` differ.
         trunk: "small" or "sa_resnet18"; None = the preset's.
