@@ -84,6 +84,19 @@ def test_train_then_eval(collected, tmp_path):
     assert [row["step"] for row in curve["rows"]] == [2] and curve["rows"][0]["states"] == 2 * 2 * 16
     assert (train_dir / "val" / "curve.png").exists() and (train_dir / "val" / "best.json").exists()
 
+    # A shippable folder: no training-machine path left, loads and evaluates with demos given at eval time.
+    shipped = tmp_path / "shipped"
+    run([str(BIN / "scan-export"), str(ckpt), str(shipped)], cwd=tmp_path)
+    config = json.loads((shipped / "config.json").read_text())
+    assert config["demo_root"] is None and not (shipped / "train_config.json").exists()
+    assert str(tmp_path) not in "".join(p.read_text() for p in shipped.glob("*.json"))
+    assert "library_name: lerobot" in (shipped / "README.md").read_text()
+    run([str(BIN / "lerobot-eval"), f"--policy.path={shipped}", "--policy.device=cpu",
+         f"--policy.demo_root={collected}", "--env.type=scan", "--env.split=novel", "--env.env_indices=[7]",
+         "--env.max_episode_steps=2", "--eval.n_episodes=1", "--eval.batch_size=1",
+         "--eval.use_async_envs=false", f"--output_dir={tmp_path / 'shipped_eval'}"],
+        cwd=tmp_path)  # fmt: skip
+
     # Attention maps and t-SNE of the contexts of one recorded playout.
     vis_dir = tmp_path / "vis"
     run([str(BIN / "scan-visualize"), f"--policy-path={ckpt}", f"--demo-root={collected}", "--n-demos=2",
