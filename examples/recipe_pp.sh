@@ -10,7 +10,7 @@ export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
 BIN=.venv/bin
 DATA=${DATA:-data}
 OUT=${OUT:-outputs/recipe_pp}
-STEPS=${STEPS:-3500}
+STEPS=${STEPS:-8000}
 SAVE_FREQ=${SAVE_FREQ:-500}
 NOVEL_VAL=3,7,18,22,33,37,48,52           # one novel env per target bowl, 4 front + 4 rear targets
 BASE_VAL=0,10,21,23,46,63,77,98           # base envs of training (held-out trial seeds): 4 front, 4 rear, one pair
@@ -35,10 +35,10 @@ train() {
     $BIN/lerobot-train --config_path="$last" --resume=true
   else
     $BIN/lerobot-train --policy.type=scan --policy.preset=cpu --policy.device=cpu --policy.push_to_hub=false \
-      --policy.train_window=16 --policy.random_shift=4 --policy.n_demos=5 \
+      --policy.train_window=16 --policy.random_shift=0 --policy.n_demos=5 \
       --policy.demo_root=$DATA/pp_base_ur5e --policy.demo_repo_id=local/scan_pp_base_ur5e \
       --dataset.repo_id=local/scan_pp_base_panda_dart --dataset.root=$DATA/pp_base_panda_dart \
-      --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq="$SAVE_FREQ" --log_freq=50 --seed=1 \
+      --batch_size=4 --num_workers=1 --steps="$STEPS" --save_freq="$SAVE_FREQ" --log_freq=50 --seed=1 \
       --output_dir=$OUT/train
   fi
 }

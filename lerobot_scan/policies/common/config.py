@@ -101,7 +101,7 @@ class DemoConditionedConfig(PreTrainedConfig):
 
     # Training samples.
     train_window: int = 16
-    random_shift: int = 4
+    random_shift: int = 0
 
     # Inputs.
     rgb_key: str = "observation.images.front"
