@@ -163,3 +163,16 @@ def test_random_shift_moves_whole_images_by_at_most_pad():
         ]
         assert len(matches) == 1  # one shift, shared by both channels
     assert torch.equal(random_shift(x, 0), x)
+
+
+def test_gripper_changes_get_their_weight(dataset_root):
+    setup = _setup(dataset_root, gripper_change_weight=5.0)
+    rows = _near_ends(setup)
+    states = setup.policy._playout_states(_batch(setup, rows))
+    is_open = (states.action[:, -1] > 0).view(len(rows), W)
+    weight = states.gripper_weight.view(len(rows), W)
+    real = states.act_mask.view(len(rows), W)
+    expected = real.float()
+    expected[:, 1:][(is_open[:, 1:] != is_open[:, :-1]) & real[:, 1:]] = 5.0
+    torch.testing.assert_close(weight, expected)
+    assert set(weight.unique().tolist()) <= {0.0, 1.0, 5.0}

@@ -161,6 +161,7 @@ def actor_losses(
     inv_mask: Tensor,
     lambda_pos: float,
     lambda_g: float,
+    act_gripper_weight: Tensor | None = None,
 ) -> tuple[Tensor, dict[str, float]]:
     """L_total = lambda^pos (L^pos_act + L^pos_inv) + lambda^g (L^g_act + L^g_inv) (Methodology).
 
@@ -169,13 +170,17 @@ def actor_losses(
             when it is above the middle (0) of the normalised range.
         act_mask: (B,) bool, samples whose action is real (not padding).
         inv_mask: (B,) bool, samples that also have a real frame t+1.
+        act_gripper_weight: (B,) float weights of L^g_act (a weighted mean; 0 = excluded), instead of
+            ``act_mask``.
     Returns: the total loss and the four terms as floats.
     """
     pos, is_open = action[:, :-1], action[:, -1] > 0
     terms = {
         "l_pos_act": position_nll(out_act, pos, act_mask),
         "l_pos_inv": position_nll(out_inv, pos, inv_mask),
-        "l_g_act": gripper_nll(out_act, is_open, act_mask),
+        "l_g_act": gripper_nll(
+            out_act, is_open, act_mask if act_gripper_weight is None else act_gripper_weight
+        ),
         "l_g_inv": gripper_nll(out_inv, is_open, inv_mask),
     }
     total = lambda_pos * (terms["l_pos_act"] + terms["l_pos_inv"]) + lambda_g * (

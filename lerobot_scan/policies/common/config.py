@@ -67,6 +67,9 @@ class DemoConditionedConfig(PreTrainedConfig):
             encoding; None = read from the training dataset.
         lambda_pos: weight of the position losses.
         lambda_g: weight of the open/close losses.
+        gripper_change_weight: weight of the action head's open/close loss on the states where the gripper
+            command changes (within a window); 1 = the paper's plain mean. Against the "copycat" policy that
+            repeats the gripper state it observes and so never starts a grasp (docs/design.md).
         lr: Adam learning rate (2e-4 in the paper; 2e-5 for fine-tuning).
         weight_decay: Adam weight decay.
         grad_clip_norm: gradient clipping norm.
@@ -112,6 +115,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     # Training preset.
     lambda_pos: float = 1.0
     lambda_g: float = 1.0
+    gripper_change_weight: float = 1.0
     lr: float = 2e-4
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0
@@ -136,6 +140,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`demo_stride` must be at least 1 (or None). Got {self.demo_stride}.")
         if self.train_window < 1:
             raise ValueError(f"`train_window` must be at least 1. Got {self.train_window}.")
+        if self.gripper_change_weight < 0:
+            raise ValueError(f"`gripper_change_weight` must be >= 0. Got {self.gripper_change_weight}.")
         if self.random_shift < 0:
             raise ValueError(f"`random_shift` must be >= 0 pixels. Got {self.random_shift}.")
         if not 0.0 <= self.dropout < 1.0:

@@ -70,6 +70,8 @@ class PlayoutStates:
         state: (N, S) normalised EE vector; action: (N, A) normalised target action.
         step: (N,) long, each state's own episode step (the positional encoding's t).
         act_mask: (N,) bool, real (not padded) states; inv_mask: (N,) bool, real (t, t+1) pairs.
+        gripper_weight: (N,) float weight of each state's gripper loss: 0 on padding,
+            ``gripper_change_weight`` where the gripper command differs from the window's previous state's.
         out_inv: the inverse model's prediction for each state's (t, t+1) pair.
         tasks, episodes: (N) task and own episode of each state (None when demos come from another dataset).
     """
@@ -81,6 +83,7 @@ class PlayoutStates:
     step: Tensor
     act_mask: Tensor
     inv_mask: Tensor
+    gripper_weight: Tensor
     out_inv: HeadOutput
     tasks: list[str]
     episodes: list[int | None]
@@ -170,7 +173,14 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         out_act = self.actor.act(s.emb_p, s.emb_crp, s.state, emb_task, s.step)
         cfg = self.config
         return actor_losses(
-            out_act, s.out_inv, s.action, s.act_mask, s.inv_mask, cfg.lambda_pos, cfg.lambda_g
+            out_act,
+            s.out_inv,
+            s.action,
+            s.act_mask,
+            s.inv_mask,
+            cfg.lambda_pos,
+            cfg.lambda_g,
+            s.gripper_weight,
         )
 
     @torch.no_grad()
@@ -283,6 +293,10 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         )  # fmt: skip
         act_mask = ~batch[f"{ACTION}_is_pad"][:, :w]
         inv_mask = act_mask & ~batch[f"{self.config.rgb_key}_is_pad"][:, 1 : w + 1]
+        is_open = batch[ACTION][:, :w, -1] > 0
+        changed = torch.zeros_like(act_mask)
+        changed[:, 1:] = (is_open[:, 1:] != is_open[:, :-1]) & act_mask[:, 1:]
+        gripper_weight = act_mask.float() + (self.config.gripper_change_weight - 1.0) * changed.float()
         first = self._step_from_timestamp(batch["timestamp"])
         step = first[:, None] + torch.arange(w, device=first.device)
         episodes = batch["episode_index"].tolist() if self._exclude_own_episode else [None] * b
@@ -294,6 +308,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             step=step.flatten(),
             act_mask=act_mask.flatten(),
             inv_mask=inv_mask.flatten(),
+            gripper_weight=gripper_weight.flatten(),
             out_inv=out_inv,
             tasks=[task for task in batch["task"] for _ in range(w)],
             episodes=[ep for ep in episodes for _ in range(w)],

@@ -208,7 +208,7 @@ class MetaBCPolicy(DemoConditionedPolicy):
             )
             task_loss, terms = actor_losses(
                 out_act, _rows(s.out_inv, idx), s.action[idx], s.act_mask[idx], s.inv_mask[idx],
-                cfg.lambda_pos, cfg.lambda_g,
+                cfg.lambda_pos, cfg.lambda_g, s.gripper_weight[idx],
             )  # fmt: skip
             weight = (
                 s.act_mask[idx].sum().item() / real

@@ -1,0 +1,70 @@
+"""Closed-loop trace of one trial: the policy's commands next to the measured TCP and the privileged cube
+position, every few steps, to see *how* a checkpoint fails (e.g. where it stops relative to the cube and
+whether it ever closes the gripper). Runs the policy exactly as `lerobot-eval` does: LeRobot's observation
+conversion, the `scan` env processors, the policy's pre/post-processors and `select_action`.
+
+    .venv/bin/python tools/closed_loop_trace.py --demo-root data/pp_base_ur5e --split base --env-index 0 \\
+        --seed 2000 --policy-path outputs/recipe_pp/train/checkpoints/005500/pretrained_model
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from lerobot.envs.factory import make_env_pre_post_processors
+from lerobot.envs.utils import preprocess_observation
+from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+import gym_scan  # noqa: F401  (registers the env ids)
+import lerobot_scan  # noqa: F401  (registers the policy types)
+from lerobot_scan.envs import ScanEnvConfig
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy-path", type=Path, required=True)
+    p.add_argument("--demo-root", type=Path, required=True)
+    p.add_argument("--task", default="ScanPickPlace-v0")
+    p.add_argument("--split", default="novel")
+    p.add_argument("--env-index", type=int, default=0)
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument(
+        "--every", type=int, default=3, help="print every n-th step (and every closed-gripper step)"
+    )
+    args = p.parse_args()
+    torch.set_num_threads(1)
+
+    config = json.loads((args.policy_path / "config.json").read_text())
+    policy = get_policy_class(config["type"]).from_pretrained(args.policy_path)
+    policy.config.demo_root, policy.config.demo_repo_id = str(args.demo_root), "local/demos"
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.policy_path))
+    env_pre, _ = make_env_pre_post_processors(ScanEnvConfig(task=args.task, split=args.split), policy.config)
+    env = gym.make(args.task, split=args.split, env_index=args.env_index)
+    scan = env.unwrapped
+    obs, info = env.reset(seed=args.seed)
+    policy.reset()
+    print(f"{scan.task_description} (target slot: {scan.environment.target_slot})")
+    for t in range(100):  # the registered time limit; the loop also stops at truncation
+        batched = {k: {c: v[None] for c, v in obs[k].items()} if isinstance(obs[k], dict) else obs[k][None]
+                   for k in obs}  # fmt: skip
+        batch = pre(env_pre({**preprocess_observation(batched), "task": [scan.task_description]}))
+        with torch.inference_mode():
+            action = post(policy.select_action(batch))[0].numpy()
+        cube = scan.object_positions()["cube"]
+        if t % args.every == 0 or action[3] < 0.5:
+            gap = 100 * np.linalg.norm(scan.tcp_pos[:2] - cube[:2])
+            print(f"{t:3d} command {np.round(action, 3)} tcp {np.round(scan.tcp_pos, 3)} "
+                  f"cube {np.round(cube, 3)} tcp-cube xy {gap:.1f} cm, stage {info['stage']}")  # fmt: skip
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    print(f"success: {info['is_success']}, stages: {info['stages_completed']}")
+
+
+if __name__ == "__main__":
+    main()
