@@ -2,8 +2,9 @@
 # SCAN's learning recipe for pick & place on 2 CPU cores (the run of results/recipe_pp/), step by step.
 # Every step resumes: collections skip what is staged, lerobot-train resumes from its last checkpoint,
 # scan-checkpoint-eval and scan-fewshot-eval reuse finished pieces. Run it whole, or one step:
-#   bash examples/recipe_pp.sh [collect|train|validate|test|all]
-# Environment knobs: OUT (run folder), DATA (datasets), STEPS, SAVE_FREQ.
+#   bash examples/recipe_pp.sh [collect|train|gripper|validate|test|all]
+# Environment knobs: OUT (run folder), DATA (datasets), STEPS, SAVE_FREQ; RUN=train_gripper (and
+# UNTIL=2000) validates/tests the gripper-weighted continuation; WATCH=1 validates while training.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
@@ -43,18 +44,32 @@ train() {
   fi
 }
 
+gripper() {
+  # Continue from step 7000 with the gripper-change weight (the copycat fix, docs/design.md), new optimiser.
+  local last=$OUT/train_gripper/checkpoints/last/pretrained_model/train_config.json
+  if [ -f "$last" ]; then
+    $BIN/lerobot-train --config_path="$last" --resume=true
+  else
+    $BIN/lerobot-train --policy.path=$OUT/train/checkpoints/007000/pretrained_model \
+      --policy.gripper_change_weight=10 --policy.push_to_hub=false \
+      --dataset.repo_id=local/scan_pp_base_panda_dart --dataset.root=$DATA/pp_base_panda_dart \
+      --batch_size=4 --num_workers=1 --steps="${GRIPPER_STEPS:-2000}" --save_freq=500 --log_freq=50 --seed=2 \
+      --output_dir=$OUT/train_gripper
+  fi
+}
+
 validate() {
   # Closed-loop success of every checkpoint: novel validation envs (choose by these) and base envs.
-  $BIN/scan-checkpoint-eval --train-dir $OUT/train --task ScanPickPlace-v0 \
+  $BIN/scan-checkpoint-eval --train-dir $OUT/${RUN:-train} --task ScanPickPlace-v0 \
     --set novel=$DATA/pp_novel_ur5e:$NOVEL_VAL --set base=$DATA/pp_base_ur5e:$BASE_VAL \
-    --episodes-per-env 2 --seed 2000 ${WATCH:+--watch --until-step "$STEPS"}
+    --episodes-per-env 2 --seed 2000 ${WATCH:+--watch --until-step "${UNTIL:-$STEPS}"}
 }
 
 test_best() {
   # Meta-test of the chosen checkpoint on all 56 novel envs (trial seeds 1000+, apart from validation's).
   local step ckpt
-  step=$(python3 -c "import json; print(json.load(open('$OUT/train/val/best.json'))['checkpoint'])")
-  ckpt=$OUT/train/$step/pretrained_model
+  step=$(python3 -c "import json; print(json.load(open('$OUT/${RUN:-train}/val/best.json'))['checkpoint'])")
+  ckpt=$OUT/${RUN:-train}/$step/pretrained_model
   $BIN/scan-fewshot-eval --policy-path "$ckpt" --task ScanPickPlace-v0 --demo-root $DATA/pp_novel_ur5e \
     --shots 5 1 --env-indices all --episodes-per-env 5 --workers 2 --output-dir $OUT/test
   $BIN/scan-fewshot-eval --policy-path "$ckpt" --task ScanPickPlace-v0 --demo-root $DATA/pp_novel_ur5e \
@@ -64,8 +79,9 @@ test_best() {
 case "${1:-all}" in
   collect) collect ;;
   train) train ;;
+  gripper) gripper ;;
   validate) validate ;;
   test) test_best ;;
-  all) collect; train; validate; test_best ;;
-  *) echo "usage: bash examples/recipe_pp.sh [collect|train|validate|test|all]" >&2; exit 2 ;;
+  all) collect; train; validate; gripper; RUN=train_gripper UNTIL=2000 validate; RUN=train_gripper test_best ;;
+  *) echo "usage: bash examples/recipe_pp.sh [collect|train|gripper|validate|test|all]" >&2; exit 2 ;;
 esac
