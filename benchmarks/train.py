@@ -81,7 +81,7 @@ def time_policy(cfg: PreTrainedConfig, repo_id: str, root: Path, states: int, ar
         if i >= args.warmup:
             times.append(time.perf_counter() - start)
             pad = batch[f"{ACTION}_is_pad"]
-            real.append(float((~pad[:, :window]).sum()) if window > 1 else float(pad.shape[0]))
+            real.append(float((~pad[:, :window]).sum()))  # ACT: its chunk's first action, always real
     return statistics.median(times), statistics.mean(real)
 
 

@@ -270,6 +270,7 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
         "retries": retry,
         "suboptimal": spec.suboptimal,
         "action_noise": cfg.action_noise,
+        "gripper_flip": cfg.gripper_flip,
         "length": int(len(frames["action"])),
         "task": env.unwrapped.task_description,
         "num_stages": int(info["num_stages"]),

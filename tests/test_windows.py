@@ -59,17 +59,21 @@ def _state_batch(batch: dict[str, Any], i: int, fps: int) -> dict[str, Any]:
     return out
 
 
+def _fixed_draw_batch(root, monkeypatch) -> tuple[Any, dict[str, Any]]:
+    """An eval-mode SCAN (no dropout, no shift) with fixed demo draws and a batch of windows with padding."""
+    torch.manual_seed(0)
+    setup = _setup(root)
+    _fixed_draws(setup, monkeypatch)
+    setup.policy.eval()
+    return setup.policy, _batch(setup, _near_ends(setup))
+
+
 def _row(value: Any, row: int) -> Any:
     return value[row : row + 1] if torch.is_tensor(value) or isinstance(value, list) else value
 
 
 def test_window_loss_is_the_mean_of_its_states_losses(dataset_root, monkeypatch):
-    torch.manual_seed(0)
-    setup = _setup(dataset_root)
-    policy = setup.policy
-    _fixed_draws(setup, monkeypatch)
-    batch = _batch(setup, _near_ends(setup))
-    policy.eval()  # no dropout: both passes see the same network (random_shift is 0)
+    policy, batch = _fixed_draw_batch(dataset_root, monkeypatch)  # both passes see the same network
     _, window = policy.forward(batch)
     policy.config.train_window = 1
     act_real = ~batch[f"{ACTION}_is_pad"]  # (B, W)
@@ -89,12 +93,7 @@ def test_window_loss_is_the_mean_of_its_states_losses(dataset_root, monkeypatch)
 
 
 def test_padded_states_and_pairs_count_for_nothing(dataset_root, monkeypatch):
-    torch.manual_seed(0)
-    setup = _setup(dataset_root)
-    policy = setup.policy
-    _fixed_draws(setup, monkeypatch)
-    batch = _batch(setup, _near_ends(setup))
-    policy.eval()
+    policy, batch = _fixed_draw_batch(dataset_root, monkeypatch)
     reference, _ = policy.forward(batch)
     garbage = {k: v.clone() if torch.is_tensor(v) else v for k, v in batch.items()}
     frame_pad = batch[f"{RGB_KEY}_is_pad"]

@@ -161,10 +161,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    print(
-        f"[scan-checkpoint-eval] best step {best_row([rows[s] for s in sorted(rows)], names)['step']}; "
-        f"curve: {curve_path}"
-    )
+    best = best_row([rows[s] for s in sorted(rows)], names)
+    print(f"[scan-checkpoint-eval] best step {best['step']}; curve: {curve_path}")
     return 0
 
 

@@ -210,9 +210,8 @@ class MetaBCPolicy(DemoConditionedPolicy):
                 out_act, _rows(s.out_inv, idx), s.action[idx], s.act_mask[idx], s.inv_mask[idx],
                 cfg.lambda_pos, cfg.lambda_g, s.gripper_weight[idx],
             )  # fmt: skip
-            weight = (
-                s.act_mask[idx].sum().item() / real
-            )  # so the loss is the mean over the batch's real states
+            # Weighted by real states, so the loss is the mean over the batch's real states.
+            weight = s.act_mask[idx].sum().item() / real
             loss = loss + weight * task_loss
             for name, value in {**terms, "inner_loss_pre_adapt": pre_loss.item()}.items():
                 metrics[name] = metrics.get(name, 0.0) + weight * value
