@@ -39,6 +39,7 @@ from gym_scan.dataset import (
     ACTION_KEY,
     CROP_KEY,
     DEPTH_KEY,
+    ENV_STATE_KEY,
     FRONT_KEY,
     STAGE_KEY,
     STATE_KEY,
@@ -46,6 +47,7 @@ from gym_scan.dataset import (
     make_features,
     write_episode_metadata,
 )
+from gym_scan.labels import format_check, label_check
 
 logger = logging.getLogger("gym_scan.collect")
 
@@ -72,7 +74,10 @@ EPISODE_ARGS = (
     "seed",
     "action_noise",
     "gripper_flip",
+    "obs_type",
 )
+# What a dataset records: "all" = cameras + agent_pos + environment_state; "state" = no cameras (fast).
+OBS_TYPES = ("all", "state")
 DATASET_ARGS = (*EPISODE_ARGS, "video", "repo_id")
 
 
@@ -96,6 +101,7 @@ class CollectConfig:
     seed: int = 0
     action_noise: float = 0.0
     gripper_flip: float = 0.0
+    obs_type: str = "all"
     video: bool = False
     workers: int = 1
     max_retries: int = 20
@@ -174,7 +180,7 @@ def parse_env_indices(text: str, num_envs: int) -> tuple[int, ...]:
 # ----------------------------------------------------------------------------------------------------
 # Phase 1: roll out and stage episodes (runs in worker processes).
 
-_ENVS: dict[tuple[str, str, str, int, int], Any] = {}
+_ENVS: dict[tuple[str, str, str, int, int, str], Any] = {}
 
 
 def make_env(task: str, split: str, robot: str, env_index: int, image_size: int, **kwargs: Any) -> Any:
@@ -190,9 +196,11 @@ def make_env(task: str, split: str, robot: str, env_index: int, image_size: int,
 
 def _cached_env(cfg: CollectConfig, env_index: int) -> Any:
     """One env per (task, split, robot, env, size) per process: model compile and GL context cost ~1 s."""
-    key = (cfg.task, cfg.split, cfg.robot, env_index, cfg.image_size)
+    key = (cfg.task, cfg.split, cfg.robot, env_index, cfg.image_size, cfg.obs_type)
     if key not in _ENVS:
-        _ENVS[key] = make_env(cfg.task, cfg.split, cfg.robot, env_index, cfg.image_size)
+        _ENVS[key] = make_env(
+            cfg.task, cfg.split, cfg.robot, env_index, cfg.image_size, obs_type=cfg.obs_type
+        )
     return _ENVS[key]
 
 
@@ -211,16 +219,18 @@ def rollout(
     expert.reset()
     noise_rng = np.random.default_rng([seed, 104729])
     noisy = action_noise > 0 or gripper_flip > 0
-    frames: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("front", "crop", "depth", "state", "action", "stage")
-    }
+    images = "pixels" in obs
+    keys = ("front", "crop", "depth") * images + ("state", "env_state", "action", "stage")
+    frames: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     done = False
     while not done:
         action = np.asarray(expert.act(obs), dtype=np.float32)
-        frames["front"].append(obs["pixels"]["front"])
-        frames["crop"].append(obs["pixels"]["crop"])
-        frames["depth"].append(depth.encode_depth(obs["depth"])[..., 0])  # 3 equal channels: keep one
+        if images:
+            frames["front"].append(obs["pixels"]["front"])
+            frames["crop"].append(obs["pixels"]["crop"])
+            frames["depth"].append(depth.encode_depth(obs["depth"])[..., 0])  # 3 equal channels: keep one
         frames["state"].append(np.asarray(obs["agent_pos"], dtype=np.float32))
+        frames["env_state"].append(env.unwrapped.environment_state())
         frames["action"].append(action)
         frames["stage"].append(np.int64(info["stage"]))
         if noisy:
@@ -273,6 +283,7 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
         "gripper_flip": cfg.gripper_flip,
         "length": int(len(frames["action"])),
         "task": env.unwrapped.task_description,
+        "env_state_names": env.unwrapped.environment_state_names,
         "num_stages": int(info["num_stages"]),
         "fps": int(env.metadata["render_fps"]),
         "rollout_s": round(time.perf_counter() - start, 3),
@@ -342,7 +353,12 @@ def _dir_bytes(path: Path) -> int:
 
 
 def _summary(
-    cfg: CollectConfig, metas: list[dict[str, Any]], total_bytes: int, wall_s: float, fps: int
+    cfg: CollectConfig,
+    metas: list[dict[str, Any]],
+    total_bytes: int,
+    wall_s: float,
+    fps: int,
+    labels: dict[str, Any],
 ) -> dict[str, Any]:
     per_env: dict[str, dict[str, Any]] = {}
     for env_index in cfg.env_indices:
@@ -377,6 +393,7 @@ def _summary(
         # Rollout time summed over workers (all runs if resumed); wall time of the run that wrote the dataset.
         "rollout_s_total": round(sum(m["rollout_s"] for m in metas), 2),
         "wall_time_s": round(wall_s, 2),
+        "label_check": labels,
         "per_env": per_env,
     }
 
@@ -389,40 +406,45 @@ def write_dataset(cfg: CollectConfig, specs: Iterable[EpisodeSpec], out: Path, s
         shutil.rmtree(out)  # left by an interrupted write; staging is the source of truth
     ds = None
     metas = []
+    label_episodes = []
     total = len(cfg.env_indices) * cfg.episodes_per_env
     bar = tqdm(specs, total=total, desc=f"collect {cfg.task}/{cfg.split}/{cfg.robot}", unit="demo")
     for episode_index, spec in enumerate(bar):
         arrays, meta = _load_staged(cfg.staging / f"{spec.name}.npz")
         if ds is None:
+            images = cfg.obs_type != "state"
             ds = LeRobotDataset.create(
                 cfg.repo_id,
                 fps=meta["fps"],
-                features=make_features(cfg.image_size, cfg.video),
+                features=make_features(cfg.image_size, cfg.video, meta["env_state_names"], images),
                 root=out,
                 robot_type=cfg.robot,
                 use_videos=cfg.video,
                 image_writer_threads=0 if cfg.video else 2,
             )
-        depth_rgb = np.repeat(arrays["depth"][..., None], 3, axis=-1)
+        if images:
+            depth_rgb = np.repeat(arrays["depth"][..., None], 3, axis=-1)
         for t in range(meta["length"]):
-            ds.add_frame(
-                {
-                    FRONT_KEY: arrays["front"][t],
-                    CROP_KEY: arrays["crop"][t],
-                    DEPTH_KEY: depth_rgb[t],
-                    STATE_KEY: arrays["state"][t],
-                    ACTION_KEY: arrays["action"][t],
-                    STAGE_KEY: arrays["stage"][t : t + 1],
-                    "task": meta["task"],
-                }
-            )
+            frame = {
+                STATE_KEY: arrays["state"][t],
+                ENV_STATE_KEY: arrays["env_state"][t],
+                ACTION_KEY: arrays["action"][t],
+                STAGE_KEY: arrays["stage"][t : t + 1],
+                "task": meta["task"],
+            }
+            if images:
+                frame |= {FRONT_KEY: arrays["front"][t], CROP_KEY: arrays["crop"][t], DEPTH_KEY: depth_rgb[t]}
+            ds.add_frame(frame)
         ds.save_episode(parallel_encoding=False)
         metas.append({**meta, "episode_index": episode_index})
+        label_episodes.append((arrays["state"], arrays["env_state"], arrays["action"]))
     ds.finalize()
-    write_episode_metadata(
-        out, [{k: v for k, v in m.items() if k not in ("rollout_s", "fps")} for m in metas]
-    )
-    summary = _summary(cfg, metas, _dir_bytes(out), time.perf_counter() - started, metas[0]["fps"])
+    dropped = ("rollout_s", "fps", "env_state_names")
+    write_episode_metadata(out, [{k: v for k, v in m.items() if k not in dropped} for m in metas])
+    labels = label_check(label_episodes, metas[0]["env_state_names"])
+    logger.info("label check (share of states at a change point carrying the new command): %s",
+                format_check(labels))  # fmt: skip
+    summary = _summary(cfg, metas, _dir_bytes(out), time.perf_counter() - started, metas[0]["fps"], labels)
     (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
 
 
@@ -431,7 +453,7 @@ def write_dataset(cfg: CollectConfig, specs: Iterable[EpisodeSpec], out: Path, s
 
 
 # Arguments added later, with the value that datasets written before them were collected with.
-LATER_ARGS = {"action_noise": 0.0, "gripper_flip": 0.0}
+LATER_ARGS = {"action_noise": 0.0, "gripper_flip": 0.0, "obs_type": "pixels_agent_pos"}
 
 
 def _check_args(found: dict[str, Any], wanted: dict[str, Any], where: Path) -> None:
@@ -525,6 +547,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="probability per step of executing the other gripper command",
     )
+    add(
+        "obs_type",
+        choices=OBS_TYPES,
+        default="all",
+        help="all: cameras + agent_pos + environment_state; state: no cameras (renders nothing, fast)",
+    )
     add("image_size", type=int, default=64)
     add("seed", type=int, default=0)
     add("root", type=Path, default=None, help="output folder (default: data/<repo_id name>)")
@@ -566,6 +594,7 @@ def config_from_args(argv: list[str] | None = None) -> CollectConfig:
         seed=args.seed,
         action_noise=args.action_noise,
         gripper_flip=args.gripper_flip,
+        obs_type=args.obs_type,
         video=args.video,
         workers=max(1, args.workers),
         max_retries=args.max_retries,

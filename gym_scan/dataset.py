@@ -14,6 +14,7 @@ FRONT_KEY = "observation.images.front"
 CROP_KEY = "observation.images.crop"
 DEPTH_KEY = "observation.images.depth"
 STATE_KEY = "observation.state"
+ENV_STATE_KEY = "observation.environment_state"
 ACTION_KEY = "action"
 # Not under `observation.`/`action`: `dataset_to_policy_features` skips it, so it never is a policy input.
 STAGE_KEY = "stage"
@@ -26,15 +27,20 @@ _IMAGE_NAMES = ["height", "width", "channels"]
 _VECTOR_NAMES = ["x", "y", "z", "gripper"]
 
 
-def make_features(image_size: int, video: bool) -> dict[str, dict[str, Any]]:
-    """Feature dict for `LeRobotDataset.create`; image `names` end in "channels" so policies see CHW."""
+def make_features(
+    image_size: int, video: bool, env_state_names: list[str], images: bool = True
+) -> dict[str, dict[str, Any]]:
+    """Feature dict for `LeRobotDataset.create`; image `names` end in "channels" so policies see CHW.
+
+    Every dataset has ``observation.environment_state`` (named per dimension, ``gym_scan.state``); a
+    state-only collection (``images=False``) has no image features."""
     image_dtype = "video" if video else "image"
     image = {"dtype": image_dtype, "shape": (image_size, image_size, 3), "names": _IMAGE_NAMES}
+    cameras = {key: dict(image) for key in IMAGE_KEYS} if images else {}
     return {
-        FRONT_KEY: dict(image),
-        CROP_KEY: dict(image),
-        DEPTH_KEY: dict(image),
+        **cameras,
         STATE_KEY: {"dtype": "float32", "shape": (4,), "names": list(_VECTOR_NAMES)},
+        ENV_STATE_KEY: {"dtype": "float32", "shape": (len(env_state_names),), "names": list(env_state_names)},
         ACTION_KEY: {"dtype": "float32", "shape": (4,), "names": list(_VECTOR_NAMES)},
         STAGE_KEY: {"dtype": "int64", "shape": (1,), "names": ["stage"]},
     }

@@ -25,6 +25,7 @@ from gym_scan.scene import (
     aim_camera,
     build_scene,
 )
+from gym_scan.state import environment_state, environment_state_names
 from gym_scan.tasks import SceneView, Task, get_task
 
 CONTROL_HZ = 10
@@ -38,6 +39,9 @@ AGENT_POS_LOW = np.array([-1.5, -1.5, -1.0, 0.0], dtype=np.float32)
 AGENT_POS_HIGH = np.array([1.5, 1.5, 1.5, 1.0], dtype=np.float32)
 SETTLE_SUBSTEPS = 50  # physics steps run at reset so the objects rest before the first observation
 _HOME_QPOS: dict[str, np.ndarray] = {}  # robot name -> arm joints putting the TCP at HOME_TCP
+# What the observation holds (gym-pusht / gym-aloha style): cameras + agent_pos (the default), the objects'
+# low-dimensional state + agent_pos (renders nothing), or both.
+OBS_TYPES = ("pixels_agent_pos", "state", "all")
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -72,17 +76,23 @@ class ScanEnv(gym.Env):
 
     ## Observation Space
 
-    ``Dict`` with S = ``image_size``:
+    ``Dict`` with S = ``image_size`` and E = 22 (PP) or 25 (PPP); ``obs_type`` picks the keys:
 
-    | Key              | Shape     | Dtype   | Meaning |
-    |------------------|-----------|---------|---------|
-    | ``pixels/front`` | (S, S, 3) | uint8   | front camera RGB |
-    | ``pixels/crop``  | (S, S, 3) | uint8   | zoomed view from the front camera, aimed at the TCP |
-    | ``depth``        | (S, S, 1) | float32 | front depth (m), clipped to ``DEPTH_FAR``; same pass as front |
-    | ``agent_pos``    | (4,)      | float32 | TCP x, y, z (m) and gripper opening in [0, 1] (1 = open) |
+    | Key                   | Shape     | Dtype   | obs_type   | Meaning |
+    |-----------------------|-----------|---------|------------|---------|
+    | ``pixels/front``      | (S, S, 3) | uint8   | pixels, all | front camera RGB |
+    | ``pixels/crop``       | (S, S, 3) | uint8   | pixels, all | zoomed front view aimed at the TCP |
+    | ``depth``             | (S, S, 1) | float32 | pixels, all | front depth (m), clipped to ``DEPTH_FAR`` |
+    | ``agent_pos``         | (4,)      | float32 | every type  | TCP x, y, z (m), opening (1 = open) |
+    | ``environment_state`` | (E,)      | float32 | state, all  | objects (``environment_state_names``) |
 
-    With ``render_obs=False`` the image entries are all zeros (fast scripted rollouts); the physics is the
-    same.
+    ("pixels" = ``pixels_agent_pos``, the default.)
+
+    ``environment_state`` (``gym_scan.state``): the cube's position and yaw (modulo 90 degrees); for the
+    bowl in the front slot, then the one in the rear slot, its position, colour RGB, number of walls, inner
+    apothem and wall height; for PPP the cup's position. Bowls are in slot order, never target first, so
+    the vector does not say which bowl is the target. ``obs_type="state"`` renders nothing (fast). With
+    ``render_obs=False`` the image entries are all zeros (fast scripted rollouts); the physics is the same.
 
     ## Rewards
 
@@ -93,8 +103,10 @@ class ScanEnv(gym.Env):
     ## Starting State
 
     The arm starts at a fixed home pose (TCP at (0.36, 0, 0.30), gripper open). The cube (random yaw within
-    ±0.25 rad), both bowls (random yaw) and the cup are placed uniformly in their regions
-    (``gym_scan.scene.*_REGION``) from ``self.np_random`` only, so a seed fixes the state and observations.
+    ±0.25 rad), the bowls of the front and the rear slot, in that order (random yaw), and the cup are placed
+    uniformly in their regions (``gym_scan.scene.*_REGION``) from ``self.np_random`` only, so a seed fixes the
+    state and observations. Placement is by slot, not by role: an environment and its reverse (same bowls,
+    other target) give the same scene for the same seed.
     Without ``env_index`` the environment of the split is drawn from the seed at every reset; ``options`` may
     select one with ``{"env_index": i}``.
 
@@ -119,10 +131,12 @@ class ScanEnv(gym.Env):
     | `render_mode` | str or None | `None`      | `"rgb_array"`: `render()` = front view at `render_size` |
     | `render_size` | int         | `256`       | side of the `render()` frame |
     | `render_obs`  | bool        | `True`      | `False` skips the image observations (zeros) |
+    | `obs_type`    | str         | `"pixels_agent_pos"` | `"pixels_agent_pos"`, `"state"` or `"all"` |
 
     ## Version History
 
-    - v0: initial version.
+    - v0: initial version; revised before any release: bowls placed by slot (the reverse environment is
+      the same scene), ``obs_type`` and ``environment_state`` added.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -137,6 +151,7 @@ class ScanEnv(gym.Env):
         render_mode: str | None = None,
         render_size: int = 256,
         render_obs: bool = True,
+        obs_type: str = "pixels_agent_pos",
     ) -> None:
         self.task: Task = get_task(task)
         if split not in SPLITS:
@@ -150,6 +165,9 @@ class ScanEnv(gym.Env):
         for name, size in (("image_size", image_size), ("render_size", render_size)):
             if isinstance(size, bool) or not isinstance(size, int) or not 8 <= size <= 1024:
                 raise ValueError(f"`{name}` must be an int in [8, 1024], got {size!r}")
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"Unknown obs_type {obs_type!r}; valid: {', '.join(OBS_TYPES)}")
+        self.obs_type = obs_type
         self.robot: Robot = make_robot(robot)
         self.split = split
         self.env_index = env_index
@@ -160,18 +178,18 @@ class ScanEnv(gym.Env):
 
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
         s = image_size
-        self.observation_space = spaces.Dict(
-            {
-                "pixels": spaces.Dict(
-                    {
-                        "front": spaces.Box(0, 255, (s, s, 3), dtype=np.uint8),
-                        "crop": spaces.Box(0, 255, (s, s, 3), dtype=np.uint8),
-                    }
-                ),
-                "depth": spaces.Box(0.0, DEPTH_FAR, (s, s, 1), dtype=np.float32),
-                "agent_pos": spaces.Box(AGENT_POS_LOW, AGENT_POS_HIGH, dtype=np.float32),
-            }
-        )
+        obs: dict[str, spaces.Space] = {}
+        if obs_type != "state":
+            pixels = {name: spaces.Box(0, 255, (s, s, 3), dtype=np.uint8) for name in ("front", "crop")}
+            obs["pixels"] = spaces.Dict(pixels)
+            obs["depth"] = spaces.Box(0.0, DEPTH_FAR, (s, s, 1), dtype=np.float32)
+        obs["agent_pos"] = spaces.Box(AGENT_POS_LOW, AGENT_POS_HIGH, dtype=np.float32)
+        self.environment_state_names = environment_state_names(self.task.with_cup)
+        if obs_type != "pixels_agent_pos":
+            obs["environment_state"] = spaces.Box(
+                -np.inf, np.inf, (len(self.environment_state_names),), dtype=np.float32
+            )
+        self.observation_space = spaces.Dict(obs)
         self.environment: Environment = get_environment(split, env_index or 0)
         self._renderer: OffscreenRenderer | None = None
         self._load(self.environment)
@@ -190,6 +208,7 @@ class ScanEnv(gym.Env):
             environment.cube_rgba,
             with_cup=self.task.with_cup,
             max_image_size=max(self.image_size, self.render_size),
+            target_first=environment.target_slot == "front",
         )
         self.data = mujoco.MjData(self.model)
         self.handles = SceneHandles.from_model(self.model, self.robot)
@@ -252,8 +271,7 @@ class ScanEnv(gym.Env):
             CUBE_SIZE / 2,
             *_yaw_quat(rng.uniform(-CUBE_YAW_RANGE, CUBE_YAW_RANGE)),
         ]
-        slots = ("front", "rear") if environment.target_slot == "front" else ("rear", "front")
-        for qadr, slot in zip(h.bowl_qadr, slots, strict=True):
+        for qadr, slot in zip(self._bowl_qadr_by_slot(), ("front", "rear"), strict=True):
             d.qpos[qadr : qadr + 7] = [
                 *BOWL_REGIONS[slot].sample(rng),
                 0.0,
@@ -334,24 +352,41 @@ class ScanEnv(gym.Env):
             positions["cup"] = self.data.xpos[h.cup_body].copy()
         return positions
 
+    def _bowl_qadr_by_slot(self) -> tuple[int, int]:
+        target, distractor = self.handles.bowl_qadr
+        return (target, distractor) if self.environment.target_slot == "front" else (distractor, target)
+
+    def environment_state(self) -> np.ndarray:
+        """The objects' state, float32 (E,), named by ``self.environment_state_names`` (module
+        ``gym_scan.state``): bowls in slot order, so it never says which one is the target."""
+        h, env = self.handles, self.environment
+        target = (self.data.xpos[h.target_body], env.target)
+        distractor = (self.data.xpos[h.distractor_body], env.distractor)
+        bowls = [target, distractor] if env.target_slot == "front" else [distractor, target]
+        return environment_state(
+            self.data.xpos[h.cube_body],
+            self.data.xquat[h.cube_body],
+            bowls,
+            self.data.xpos[h.cup_body] if h.cup_body is not None else None,
+        )
+
     def _observation(self) -> dict[str, Any]:
         s = self.image_size
-        agent_pos = np.array([*self.tcp_pos, self.gripper_opening], dtype=np.float32)
-        if not self.render_obs:
-            zeros = np.zeros((s, s, 3), dtype=np.uint8)
-            return {
-                "pixels": {"front": zeros, "crop": zeros.copy()},
-                "depth": np.zeros((s, s, 1), dtype=np.float32),
-                "agent_pos": agent_pos,
-            }
-        front, depth = self.renderer.render(self.data, self._front_cam, s, depth=True)
-        aim_camera(self.data, self._crop_cam, self.data.site_xpos[self._tcp])
-        crop, _ = self.renderer.render(self.data, self._crop_cam, s)
-        return {
-            "pixels": {"front": front, "crop": crop},
-            "depth": np.minimum(depth, DEPTH_FAR),
-            "agent_pos": agent_pos,
-        }
+        obs: dict[str, Any] = {}
+        if self.obs_type != "state":
+            if self.render_obs:
+                front, depth = self.renderer.render(self.data, self._front_cam, s, depth=True)
+                aim_camera(self.data, self._crop_cam, self.data.site_xpos[self._tcp])
+                crop, _ = self.renderer.render(self.data, self._crop_cam, s)
+            else:
+                front, crop = np.zeros((s, s, 3), dtype=np.uint8), np.zeros((s, s, 3), dtype=np.uint8)
+                depth = np.zeros((s, s, 1), dtype=np.float32)
+            obs["pixels"] = {"front": front, "crop": crop}
+            obs["depth"] = np.minimum(depth, DEPTH_FAR)
+        obs["agent_pos"] = np.array([*self.tcp_pos, self.gripper_opening], dtype=np.float32)
+        if self.obs_type != "pixels_agent_pos":
+            obs["environment_state"] = self.environment_state()
+        return obs
 
     def _info(self, success: bool) -> dict[str, Any]:
         return {

@@ -1,8 +1,15 @@
 """Scripted waypoint expert for both tasks and both arms, using privileged state from ``env.unwrapped``.
 
 The expert moves the commanded TCP towards the current waypoint by at most ``max_step`` metres per control
-step and advances when the *measured* TCP is within ``tolerance`` of it, so episode lengths follow the initial
-object positions and the arm's tracking lag. Waypoints are recomputed from the live object positions (the cube
+step and advances when the *measured* TCP is within ``tolerance`` of it (and, for the grasp and the release,
+when the measured gripper opening says the fingers have closed or opened), so episode lengths follow the
+initial object positions and the arm's tracking lag.
+
+An expert a policy can imitate: every change of command (close on arrival at the grasp point, lift once the
+fingers hold the cube, open on arrival above the bowl, leave once open, start of the push) happens on a
+condition of what the policy observes (the TCP, the gripper opening and the objects), never after a hidden
+count of steps; tolerances are about 1 cm, which a learned policy can reach. ``gym_scan.labels`` measures it
+on datasets. Waypoints are recomputed from the live object positions (the cube
 or cup may have been nudged). ``suboptimal=True`` inserts trivial moves that still finish the task: one random
 detour waypoint in the air before one of the transfers, held for 0-2 steps (SCAN's Experiment 2 uses such
 demonstrations).
@@ -28,24 +35,31 @@ from gym_scan.scene import CUP_RADIUS
 OPEN, CLOSED = 1.0, 0.0
 CARRY_Z = 0.16  # travel height with the cube: its bottom clears the 6 cm bowl walls
 GRASP_Z = 0.02  # TCP height when closing on the cube (cube centre)
-RELEASE_CLEARANCE = 0.05  # TCP this far above a bowl's rim when opening
+# Release height of the TCP above a bowl's rim: clearance + extra (the extra keeps the cube's bottom clear).
+RELEASE_CLEARANCE = 0.05
+RELEASE_EXTRA = 0.02
 PUSH_Z = 0.025  # below cup radius / friction, so the cup slides instead of tipping
 PUSH_STANDOFF = CUP_RADIUS + 0.045  # start of the push, from the cup centre along +y
 PUSH_END_Y = -0.49  # the table edge is at y = -0.375; the cup falls once its centre passes it
-CLOSE_STEPS = 4  # steps spent closing on the cube before lifting
-OPEN_STEPS = 2
+ARRIVAL_TOLERANCE = 0.01  # TCP this close to the grasp point: close (no hold, so the label is observable)
+# Measured gripper opening (agent_pos[3]) below which the fingers hold the cube (4 cm of an 8-8.5 cm
+# stroke: ~0.45-0.5 when closed on it), and above which a released cube is free.
+GRASPED_OPENING = 0.55
+RELEASED_OPENING = 0.9
 HELD_DISTANCE = 0.04  # cube centre farther than this from the TCP during a transfer: it is not held
 
 
 @dataclass
 class Waypoint:
-    """Go to ``target(env)`` with the gripper at ``gripper``; then hold for ``hold`` steps."""
+    """Go to ``target(env)`` with the gripper at ``gripper`` until the TCP is within ``tolerance`` and
+    ``until(env)`` holds; then hold for ``hold`` steps (sub-optimal detours only)."""
 
     target: Callable[[ScanEnv], np.ndarray]
     gripper: float
     hold: int = 0
-    tolerance: float = 0.012
+    tolerance: float = ARRIVAL_TOLERANCE
     needs_cube: bool = False  # a transfer: if the cube is not held, go back and grasp it again
+    until: Callable[[ScanEnv], bool] | None = None
 
 
 class ScriptedExpert:
@@ -99,6 +113,8 @@ class ScriptedExpert:
             wp = self._plan[min(self._index, len(self._plan) - 1)]
             goal = wp.target(env)
             reached = np.linalg.norm(env.tcp_pos - goal) < wp.tolerance
+            if wp.until is not None:
+                reached = reached and wp.until(env)
             if self._index >= len(self._plan) - 1 or not reached:
                 break
             if self._held < wp.hold:
@@ -125,7 +141,7 @@ class ScriptedExpert:
         # Sub-optimal episodes get exactly one detour, before one of the transfers (PP has one, PPP two), so
         # even the slowest arm finishes PPP well inside the 100-step limit.
         self._detour_slot = int(self._rng.integers(2 if env.task.with_cup else 1)) if self.suboptimal else -1
-        release_z = target.wall_height + RELEASE_CLEARANCE + 0.02
+        release_z = target.wall_height + RELEASE_CLEARANCE + RELEASE_EXTRA
 
         def cube(z: float) -> Callable[[ScanEnv], np.ndarray]:
             return lambda e: np.array([*e.object_positions()["cube"][:2], z])
@@ -133,15 +149,21 @@ class ScriptedExpert:
         def bowl(z: float) -> Callable[[ScanEnv], np.ndarray]:
             return lambda e: np.array([*e.object_positions()["target_bowl"][:2], z])
 
+        def grasped(e: ScanEnv) -> bool:
+            return e.gripper_opening < GRASPED_OPENING
+
+        def released(e: ScanEnv) -> bool:
+            return e.gripper_opening > RELEASED_OPENING
+
         plan = [
             Waypoint(cube(0.10), OPEN),
-            Waypoint(cube(GRASP_Z), OPEN, hold=CLOSE_STEPS - 1, tolerance=0.008),
-            Waypoint(cube(GRASP_Z), CLOSED, hold=CLOSE_STEPS, tolerance=0.02),
+            Waypoint(cube(GRASP_Z), OPEN),  # arrival: the next command is "close"
+            Waypoint(cube(GRASP_Z), CLOSED, tolerance=0.02, until=grasped),
             Waypoint(cube(CARRY_Z), CLOSED, tolerance=0.03, needs_cube=True),
             *self._detour(0, CLOSED),
             Waypoint(bowl(CARRY_Z), CLOSED, tolerance=0.02, needs_cube=True),
             Waypoint(bowl(release_z), CLOSED, tolerance=0.015, needs_cube=True),
-            Waypoint(bowl(release_z), OPEN, hold=OPEN_STEPS, tolerance=0.03),
+            Waypoint(bowl(release_z), OPEN, tolerance=0.03, until=released),
         ]
         if env.task.with_cup:
             # Fixed push line from the cup's initial position; retreat up first so the hand clears the bowl.

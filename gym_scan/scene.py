@@ -110,8 +110,13 @@ def build_scene(
     cube_rgba: tuple[float, float, float, float],
     with_cup: bool,
     max_image_size: int,
+    target_first: bool = True,
 ) -> mujoco.MjModel:
-    """Compile the scene for one robot and one environment's bowls; object poses are set by the env."""
+    """Compile the scene for one robot and one environment's bowls; object poses are set by the env.
+
+    ``target_first=False`` adds the distractor's body before the target's. The env adds the bowls in slot
+    order (front, rear), so an environment and its reverse (same bowls, other target) compile to the same
+    model up to body names and simulate identically from the same seed."""
     s = mujoco.MjSpec()
     s.modelname = "scan_scene"
     s.option.timestep = TIMESTEP
@@ -164,7 +169,8 @@ def build_scene(
     cube.add_geom(
         name="cube", type=mujoco.mjtGeom.mjGEOM_BOX, size=[CUBE_SIZE / 2] * 3, mass=CUBE_MASS, rgba=cube_rgba
     )
-    for name, bowl in (("target_bowl", target), ("distractor_bowl", distractor)):
+    bowls = [("target_bowl", target), ("distractor_bowl", distractor)]
+    for name, bowl in bowls if target_first else bowls[::-1]:
         add_bowl(_free_body(s, name), bowl)
     if with_cup:
         cup = _free_body(s, "cup")
