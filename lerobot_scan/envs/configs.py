@@ -13,7 +13,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline, ProcessorStepRegistry
 from lerobot.processor.pipeline import PipelineFeatureType
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, OBS_STR
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, OBS_STR
 
 DEPTH_IN = f"{OBS_STR}.depth"
 DEPTH_OUT = f"{OBS_IMAGES}.depth"
@@ -64,6 +64,8 @@ class ScanEnvConfig(EnvConfig):
         split: "novel" (evaluation) or "base".
         robot: "panda" or "ur5e" (the agent).
         image_size: side of the observation images (must match the training data).
+        obs_type: "pixels_agent_pos" (cameras + EE state, the paper), "state" (environment state + EE state,
+            renders nothing: the state track) or "all".
         env_indices: environments of the split to build; None = all of them.
         max_episode_steps: time limit (100 in the paper, supp. Table 4).
     """
@@ -72,6 +74,7 @@ class ScanEnvConfig(EnvConfig):
     split: str = "novel"
     robot: str = "panda"
     image_size: int = 64
+    obs_type: str = "pixels_agent_pos"
     env_indices: list[int] | None = None
     max_episode_steps: int = 100
     fps: int = 10
@@ -83,6 +86,7 @@ class ScanEnvConfig(EnvConfig):
             "pixels/front": f"{OBS_IMAGES}.front",
             "pixels/crop": f"{OBS_IMAGES}.crop",
             "depth": DEPTH_OUT,
+            "environment_state": OBS_ENV_STATE,
         }
     )
 
@@ -91,14 +95,29 @@ class ScanEnvConfig(EnvConfig):
             raise ValueError(f"`split` must be 'base' or 'novel'. Got {self.split!r}.")
         if self.robot not in ("panda", "ur5e"):
             raise ValueError(f"`robot` must be 'panda' or 'ur5e'. Got {self.robot!r}.")
+        from gym_scan import ENV_IDS
+        from gym_scan.env import OBS_TYPES
+        from gym_scan.state import environment_state_names
+        from gym_scan.tasks import get_task
+
+        if self.obs_type not in OBS_TYPES:
+            raise ValueError(f"`obs_type` must be one of {list(OBS_TYPES)}. Got {self.obs_type!r}.")
         s = self.image_size
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)),
-            "pixels/front": PolicyFeature(type=FeatureType.VISUAL, shape=(s, s, 3)),
-            "pixels/crop": PolicyFeature(type=FeatureType.VISUAL, shape=(s, s, 3)),
-            "depth": PolicyFeature(type=FeatureType.VISUAL, shape=(s, s, 3)),
         }
+        if self.obs_type != "state":
+            self.features |= {
+                "pixels/front": PolicyFeature(type=FeatureType.VISUAL, shape=(s, s, 3)),
+                "pixels/crop": PolicyFeature(type=FeatureType.VISUAL, shape=(s, s, 3)),
+                "depth": PolicyFeature(type=FeatureType.VISUAL, shape=(s, s, 3)),
+            }
+        if self.obs_type != "pixels_agent_pos":
+            if self.task not in ENV_IDS:
+                raise ValueError(f"`task` must be one of {list(ENV_IDS)}. Got {self.task!r}.")
+            dim = len(environment_state_names(get_task(ENV_IDS[self.task]).with_cup))
+            self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(dim,))
 
     @property
     def gym_kwargs(self) -> dict:
@@ -106,6 +125,7 @@ class ScanEnvConfig(EnvConfig):
             "split": self.split,
             "robot": self.robot,
             "image_size": self.image_size,
+            "obs_type": self.obs_type,
             "render_mode": "rgb_array",
             "max_episode_steps": self.max_episode_steps,
         }

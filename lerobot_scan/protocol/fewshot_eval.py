@@ -33,6 +33,12 @@ from lerobot_scan.protocol.swap import write_swapped_demos
 NUM_STAGES = {"ScanPickPlace-v0": 2, "ScanPickPlacePush-v0": 3}
 
 
+def env_obs_type(policy_path: Path) -> str:
+    """The env observations a checkpoint needs: ``state`` for a state-track policy, else the cameras."""
+    config = json.loads((Path(policy_path) / "config.json").read_text())
+    return "state" if config.get("obs_type") == "state" else "pixels_agent_pos"
+
+
 def console_script(name: str) -> str:
     """A console script of this Python environment (works without activating the venv), else from PATH."""
     local = Path(sys.executable).parent / name
@@ -71,6 +77,7 @@ class FewShotRun:
             f"--env.task={self.task}",
             f"--env.split={self.split}",
             f"--env.max_episode_steps={self.max_episode_steps}",
+            f"--env.obs_type={env_obs_type(self.policy_path)}",
             f"--eval.n_episodes={self.episodes_per_env}",
             f"--eval.batch_size={self.batch_size}",
             "--eval.use_async_envs=false",

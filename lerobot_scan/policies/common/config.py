@@ -6,13 +6,15 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 # preset -> (trunk, image_size, max_demo_frames)
 PRESETS: dict[str, tuple[str, int, int]] = {
     "cpu": ("small", 64, 10),  # 10 demo frames: 1.7x the states/s of 20 (benchmarks/train.py)
     "paper": ("sa_resnet18", 128, 100),
 }
+OBS_TYPES = ("images", "state")
+STATE_DEMO_FRAMES = 25  # state track: demo frames are cheap to encode (an MLP), so keep more of them
 
 
 @dataclass
@@ -23,8 +25,12 @@ class DemoConditionedConfig(PreTrainedConfig):
     otherwise docs/design.md ("Choices the paper leaves open").
 
     Notes on the inputs and outputs:
-        - ``rgb_key`` and ``crop_key`` images and ``observation.state`` are required, ``depth_key`` is
-          optional (None for RGB-only data; channel 0 of the 8-bit depth image is used).
+        - ``obs_type="images"`` (the paper): ``rgb_key`` and ``crop_key`` images and ``observation.state`` are
+          required, ``depth_key`` is optional (None for RGB-only data; channel 0 of the 8-bit depth image is
+          used). ``obs_type="state"`` (the state track): ``env_state_key`` and ``observation.state``; an MLP
+          of the environment state takes Visual_rgbd's place (playout states and demos), an MLP of
+          ``observation.state`` Visual_crop's. Inputs of the other type are dropped from ``input_features``,
+          so an image policy never sees the environment state and a state policy needs no cameras.
         - ``action`` is required: positions followed by one gripper command (last dimension). It is MIN_MAX
           normalised so the Tanh position head spans the action range; "open" is the upper half of the gripper
           range, and the policy outputs the range's max (open) or min (close).
@@ -37,6 +43,9 @@ class DemoConditionedConfig(PreTrainedConfig):
           the episode's end (``*_is_pad``); padded states and pairs are masked out of the losses.
 
     Args:
+        obs_type: "images" (visual heads, the paper) or "state" (MLP encoders of the low-dim state).
+        env_state_key: the environment-state feature of the state track.
+        state_hidden_dims: hidden layer sizes of the state track's MLP encoders.
         preset: "cpu" (small SA conv trunk, 64 px, 10 demo frames) or "paper" (two SA-ResNet18, 128 px,
             100 demo frames). Same code path; only the defaults of `trunk`, `image_size` and
             `max_demo_frames` differ.
@@ -52,7 +61,8 @@ class DemoConditionedConfig(PreTrainedConfig):
         demo_repo_id: repo id of the demo dataset; None = the training dataset's.
         demo_root: folder of the demo dataset; None = the training dataset's (or the Hub cache of
             `demo_repo_id` if only that is given).
-        max_demo_frames: demos are subsampled uniformly to this many frames; None = the preset's.
+        max_demo_frames: demos are subsampled uniformly to this many frames; None = the preset's (state
+            track: 25).
         demo_stride: if set, demos keep every `demo_stride`-th frame (at most `max_demo_frames`) instead of
             the uniform subsampling, so frame i of every demo is the same absolute step (TANet sets it).
         demo_seed: seed of the demo draws (training) and of the fixed per-task K demos at evaluation.
@@ -79,11 +89,16 @@ class DemoConditionedConfig(PreTrainedConfig):
         default_factory=lambda: {
             "VISUAL": NormalizationMode.IDENTITY,
             "STATE": NormalizationMode.MEAN_STD,
+            # Normalised inside the policy (StateEncoder), where demos and playout states meet.
+            "ENV": NormalizationMode.IDENTITY,
             "ACTION": NormalizationMode.MIN_MAX,
         }
     )
 
     # Architecture.
+    obs_type: str = "images"
+    env_state_key: str = OBS_ENV_STATE
+    state_hidden_dims: tuple[int, ...] = (256,)
     preset: str = "cpu"
     trunk: str | None = None
     image_size: int | None = None
@@ -124,7 +139,11 @@ class DemoConditionedConfig(PreTrainedConfig):
         super().__post_init__()
         if self.preset not in PRESETS:
             raise ValueError(f"`preset` must be one of {list(PRESETS)}. Got {self.preset!r}.")
+        if self.obs_type not in OBS_TYPES:
+            raise ValueError(f"`obs_type` must be one of {list(OBS_TYPES)}. Got {self.obs_type!r}.")
         trunk, image_size, max_demo_frames = PRESETS[self.preset]
+        if self.obs_type == "state":
+            max_demo_frames = STATE_DEMO_FRAMES
         self.trunk = self.trunk or trunk
         self.image_size = self.image_size or image_size
         self.max_demo_frames = self.max_demo_frames or max_demo_frames
@@ -167,21 +186,34 @@ class DemoConditionedConfig(PreTrainedConfig):
     def get_scheduler_preset(self) -> None:
         return None
 
+    @property
+    def scene_key(self) -> str:
+        """The feature demos are made of and emb^p is computed from: the RGB image, or the env state."""
+        return self.env_state_key if self.obs_type == "state" else self.rgb_key
+
     def validate_features(self) -> None:
-        """Raise ValueError naming the missing or malformed input/output features."""
-        required = {self.rgb_key: FeatureType.VISUAL, self.crop_key: FeatureType.VISUAL, OBS_STATE: None}
-        if self.depth_key is not None:
-            required[self.depth_key] = FeatureType.VISUAL
+        """Keep the inputs of ``obs_type`` only; raise ValueError naming missing or malformed features."""
+        if self.obs_type == "state":
+            required = {self.env_state_key: None, OBS_STATE: None}
+        else:
+            required = {self.rgb_key: FeatureType.VISUAL, self.crop_key: FeatureType.VISUAL, OBS_STATE: None}
+            if self.depth_key is not None:
+                required[self.depth_key] = FeatureType.VISUAL
         inputs = self.input_features or {}
+        if self.obs_type == "state":
+            hint = "Collect with `gym-scan-collect --obs-type state` (or set `env_state_key`)."
+        else:
+            hint = "Set `rgb_key`, `crop_key` or `depth_key` (None for RGB-only data)."
         missing = [key for key in required if key not in inputs]
         if missing:
             raise ValueError(
-                f"{type(self).__name__} needs the input feature(s) {missing}; the dataset/env provides "
-                f"{sorted(inputs)}. Set `rgb_key`, `crop_key` or `depth_key` (None for RGB-only data)."
+                f"{type(self).__name__} (obs_type={self.obs_type!r}) needs the input feature(s) {missing}; "
+                f"the dataset/env provides {sorted(inputs)}. {hint}"
             )
         wrong = [key for key, kind in required.items() if kind is not None and inputs[key].type is not kind]
         if wrong:
             raise ValueError(f"Feature(s) {wrong} must be images (VISUAL).")
+        self.input_features = {key: inputs[key] for key in inputs if key in required}
         if self.action_feature is None:
             raise ValueError(f"{type(self).__name__} needs an `{ACTION}` output feature.")
         if self.action_feature.shape[0] < 2:

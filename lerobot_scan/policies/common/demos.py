@@ -5,8 +5,10 @@ through a :class:`DemoBank`: whole episodes grouped by task string (``meta.episo
 once in one read of its rows (``dataset_from_index`` .. ``dataset_to_index``), subsampled uniformly to
 ``max_frames`` (first and last frames kept) and cached in memory as uint8.
 
-Demos are video-only (no actions, no state): only the RGB and optional depth frames are kept, as
-(L, 3 [+ 1], H, W) uint8 with the depth channel 0 appended after RGB.
+Demos are video-only (no actions, no robot state): only the RGB and optional depth frames are kept, as
+(L, 3 [+ 1], H, W) uint8 with the depth channel 0 appended after RGB. In the state track a demo is its
+``observation.environment_state`` frames instead, (L, E) float32 (robot-independent: any arm's demos
+describe the same objects).
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ class DemoBank:
     Args:
         repo_id: dataset repo id (``local/...`` for local datasets).
         root: dataset folder, or None for ``$HF_LEROBOT_HOME/<repo_id>``.
-        rgb_key: RGB image feature of the demos.
+        rgb_key: RGB image feature of the demos, or a vector feature (the state track's environment state).
         depth_key: depth image feature (8-bit grey, channel 0 used), or None.
         max_frames: each demo is subsampled to at most this many frames.
         video_backend: decoder for video features ("pyav" works without system FFmpeg).
@@ -113,12 +115,15 @@ class DemoBank:
         self.dataset = LeRobotDataset(repo_id, root=root, video_backend=video_backend)
         meta = self.dataset.meta
         self.keys = [rgb_key] + ([depth_key] if depth_key is not None else [])
-        missing = [key for key in self.keys if key not in meta.camera_keys]
+        self.vector = rgb_key not in meta.camera_keys and rgb_key in meta.features
+        available = list(meta.features) if self.vector else meta.camera_keys
+        missing = [key for key in self.keys if key not in available]
         if missing:
             raise ValueError(
-                f"Demo dataset {repo_id!r} at {meta.root} lacks the image feature(s) {missing} the policy "
-                f"needs; it has {meta.camera_keys}. Set `rgb_key`/`depth_key` (depth_key=None for RGB-only "
-                "data) or point `demo_root` at a dataset with these features."
+                f"Demo dataset {repo_id!r} at {meta.root} lacks the feature(s) {missing} the policy "
+                f"needs; it has {available}. Set `rgb_key`/`depth_key` (depth_key=None for RGB-only "
+                "data), collect the demos with `gym-scan-collect` (every dataset records the environment "
+                "state), or point `demo_root` at a dataset with these features."
             )
         self.root = Path(meta.root)
         self.max_frames = max_frames
@@ -152,7 +157,8 @@ class DemoBank:
         return self.episodes_by_task[task]
 
     def frames(self, episode: int) -> Tensor:
-        """(L, 3 [+ 1], H, W) uint8 frames of ``episode``, decoded on first use and then cached."""
+        """(L, 3 [+ 1], H, W) uint8 frames (state track: (L, E) float32) of ``episode``, decoded on first use
+        and then cached."""
         if episode not in self._frames:
             self._frames[episode] = self._decode(episode)
         return self._frames[episode]
@@ -183,6 +189,9 @@ class DemoBank:
         start, end = self._rows[episode]
         rel = subsample_indices(end - start, self.max_frames, self.stride)
         meta = self.dataset.meta
+        if self.vector:
+            rows = self.dataset.hf_dataset.select_columns(self.keys)[(start + rel).tolist()]
+            return torch.stack(rows[self.keys[0]]).float()
         channels = []
         for key in self.keys:
             if key in meta.video_keys:

@@ -24,6 +24,7 @@ from torch import Tensor, nn
 from .actor import ActorNet, HeadOutput, actor_losses
 from .config import DemoConditionedConfig
 from .demos import DemoBank, assign_demos, stack_demos, subsample_indices
+from .state import StateEncoder
 from .visual import VisualHead, random_shift
 
 
@@ -119,10 +120,21 @@ class DemoConditionedPolicy(PreTrainedPolicy):
 
         state_dim = config.input_features[OBS_STATE].shape[0]
         action_dim = config.action_feature.shape[0]
-        head = dict(trunk=config.trunk, embed_dim=config.embed_dim, dropout=config.dropout,
-                    image_size=config.image_size)  # fmt: skip
-        self.visual_rgbd = VisualHead(use_depth=config.depth_key is not None, **head)
-        self.visual_crop = VisualHead(use_depth=False, **head)
+        self._state_track = config.obs_type == "state"
+        # The two heads keep the paper's roles (scene view shared with the demos; end-effector view) and
+        # names in both tracks; in the state track they are MLPs of the environment state and of the EE state.
+        self.visual_rgbd: VisualHead | StateEncoder
+        self.visual_crop: VisualHead | StateEncoder
+        if self._state_track:
+            env_dim = config.input_features[config.env_state_key].shape[0]
+            self.visual_rgbd = StateEncoder(env_dim, config.embed_dim, config.state_hidden_dims)
+            self.visual_crop = StateEncoder(state_dim, config.embed_dim, config.state_hidden_dims)
+            self.visual_rgbd.set_statistics((kwargs.get("dataset_stats") or {}).get(config.env_state_key))
+        else:
+            head = dict(trunk=config.trunk, embed_dim=config.embed_dim, dropout=config.dropout,
+                        image_size=config.image_size)  # fmt: skip
+            self.visual_rgbd = VisualHead(use_depth=config.depth_key is not None, **head)
+            self.visual_crop = VisualHead(use_depth=False, **head)
         self.demo_module = self.make_demo_module()
         task_dim = self.demo_module.task_dim if self.demo_module is not None else 0
         self._uses_demos = task_dim > 0
@@ -211,8 +223,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             self._demo_bank = DemoBank(
                 self.config.demo_repo_id or "local/demos",
                 self.config.demo_root,
-                self.config.rgb_key,
-                self.config.depth_key,
+                self.config.scene_key,
+                None if self._state_track else self.config.depth_key,
                 self.config.max_demo_frames,
                 self.config.demo_video_backend,
                 self.config.demo_stride,
@@ -225,16 +237,29 @@ class DemoConditionedPolicy(PreTrainedPolicy):
 
         Args:
             demos: one dict per demo with ``rgb_key`` (L, 3, H, W) and, if the policy uses depth,
-                ``depth_key`` (L, 1 or 3, H, W) frames, uint8 or float in [0, 1]. The first K are used.
+                ``depth_key`` (L, 1 or 3, H, W) frames, uint8 or float in [0, 1]; in the state track
+                ``env_state_key`` (L, E) float vectors. The first K are used.
         """
         frames = []
-        for demo in demos[: self.config.n_demos]:
-            keys = [self.config.rgb_key] + ([self.config.depth_key] if self.config.depth_key else [])
+        cfg = self.config
+        for demo in demos[: cfg.n_demos]:
+            if self._state_track:
+                keys = [cfg.env_state_key]
+            else:
+                keys = [cfg.rgb_key] + ([cfg.depth_key] if cfg.depth_key else [])
             missing = [key for key in keys if key not in demo]
             if missing:
                 raise ValueError(f"Demonstration lacks {missing}; it has {sorted(demo)}.")
-            parts = [_to_uint8(demo[keys[0]])] + [_to_uint8(demo[key])[:, :1] for key in keys[1:]]
-            clip = torch.cat(parts, dim=1)
+            if self._state_track:
+                clip = torch.as_tensor(demo[keys[0]], dtype=torch.float32)
+                expected = cfg.input_features[cfg.env_state_key].shape[0]
+                if clip.ndim != 2 or clip.shape[1] != expected:
+                    raise ValueError(
+                        f"`{keys[0]}` of a demonstration must be (L, {expected}); got {tuple(clip.shape)}."
+                    )
+            else:
+                parts = [_to_uint8(demo[keys[0]])] + [_to_uint8(demo[key])[:, :1] for key in keys[1:]]
+                clip = torch.cat(parts, dim=1)
             frames.append(
                 clip[
                     torch.from_numpy(
@@ -269,6 +294,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         """emb^p and emb^crp of the playout frames, each (N, D) with N the frames ``flat`` lays out;
         ``augment`` applies the training-time random shift (RGB and depth of a frame move together)."""
         cfg = self.config
+        if self._state_track:
+            return self.visual_rgbd(flat(batch[cfg.env_state_key])), self.visual_crop(flat(batch[OBS_STATE]))
         rgb, crop = flat(batch[cfg.rgb_key]), flat(batch[cfg.crop_key])
         depth = flat(batch[cfg.depth_key])[:, :1] if cfg.depth_key is not None else None
         if augment and cfg.random_shift > 0:
@@ -292,7 +319,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             emb_p[:, 1:].flatten(0, 1), emb_crp[:, 1:].flatten(0, 1),
         )  # fmt: skip
         act_mask = ~batch[f"{ACTION}_is_pad"][:, :w]
-        inv_mask = act_mask & ~batch[f"{self.config.rgb_key}_is_pad"][:, 1 : w + 1]
+        inv_mask = act_mask & ~batch[f"{self.config.scene_key}_is_pad"][:, 1 : w + 1]
         is_open = batch[ACTION][:, :w, -1] > 0
         changed = torch.zeros_like(act_mask)
         changed[:, 1:] = (is_open[:, 1:] != is_open[:, :-1]) & act_mask[:, 1:]
@@ -314,16 +341,21 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             episodes=[ep for ep in episodes for _ in range(w)],
         )
 
-    def _encode_demos(self, demos: Sequence[Tensor]) -> Any:
-        """Run visual_rgbd on the real frames of ``demos`` (uint8 (L_i, C, H, W)) and the demo module on the
-        padded embeddings."""
+    def embed_demo_frames(self, frames: Tensor) -> Tensor:
+        """emb^d (M, D) of M demo frames: uint8 (M, 3 [+ 1], H, W) images, or (M, E) environment states."""
         device = next(self.parameters()).device
-        # Only real frames go through the visual head; the (small) embeddings are padded afterwards.
-        real = torch.cat(list(demos)).to(device).float() / 255  # (M, C, H, W)
-        depth = real[:, 3:4] if self.config.depth_key is not None else None
-        emb = self.visual_rgbd(real[:, :3], depth)  # (M, D)
+        if self._state_track:
+            return self.visual_rgbd(frames.to(device))
+        x = frames.to(device).float() / 255
+        return self.visual_rgbd(x[:, :3], x[:, 3:4] if self.config.depth_key is not None else None)
+
+    def _encode_demos(self, demos: Sequence[Tensor]) -> Any:
+        """Embed the real frames of ``demos`` ((L_i, ...) each) and run the demo module on the padded
+        embeddings."""
+        # Only real frames go through the head; the (small) embeddings are padded afterwards.
+        emb = self.embed_demo_frames(torch.cat(list(demos)))  # (M, D)
         demo_emb, lengths = stack_demos(emb.split([d.shape[0] for d in demos]))  # (N, L, D), (N,)
-        return self.demo_module.encode_demos(demo_emb, lengths.to(device))
+        return self.demo_module.encode_demos(demo_emb, lengths.to(emb.device))
 
     def _task_embedding_for_training(
         self, emb_p: Tensor, tasks: list[str], episodes: list[int | None]

@@ -326,6 +326,13 @@ class MetaBCPolicy(DemoConditionedPolicy):
             torch.tensor([f.shape[0] for f in frames]),
         )
         if self.config.algorithm == "maml":
+            table = bank.dataset.hf_dataset.select_columns([OBS_STATE, ACTION])[np.concatenate(rows).tolist()]
+            device = self.state_loc.device
+            demos.state = (torch.stack(table[OBS_STATE]).to(device) - self.state_loc) / self.state_scale
+            demos.action = (torch.stack(table[ACTION]).to(device) - self.action_loc) / self.action_scale
+            if self._state_track:
+                demos.crop = demos.state
+                return demos
             if self._crop_bank is None:
                 cfg = self.config
                 repo_id = cfg.demo_repo_id or "local/demos"
@@ -333,20 +340,16 @@ class MetaBCPolicy(DemoConditionedPolicy):
                     repo_id, cfg.demo_root, cfg.crop_key, None, cfg.max_demo_frames, cfg.demo_video_backend
                 )
             demos.crop = torch.cat([self._crop_bank.frames(ep).clone() for ep in episodes])
-            table = bank.dataset.hf_dataset.select_columns([OBS_STATE, ACTION])[np.concatenate(rows).tolist()]
-            device = self.state_loc.device
-            demos.state = (torch.stack(table[OBS_STATE]).to(device) - self.state_loc) / self.state_scale
-            demos.action = (torch.stack(table[ACTION]).to(device) - self.action_loc) / self.action_scale
         return demos
 
     def embed_demos(self, demos: DemoTransitions) -> tuple[Tensor, Tensor | None]:
         """emb^d (M, D) of the demo frames and, for MAML, emb^crp (M, D) of their crops (else None)."""
-        device = next(self.parameters()).device
-        x = demos.frames.to(device).float() / 255
-        emb_d = self.visual_rgbd(x[:, :3], x[:, 3:4] if self.config.depth_key is not None else None)
+        emb_d = self.embed_demo_frames(demos.frames)
         if demos.crop is None:
             return emb_d, None
-        return emb_d, self.visual_crop(demos.crop.to(device).float() / 255)
+        if self._state_track:  # the EE-view slot holds the demo's normalised EE state
+            return emb_d, self.visual_crop(demos.crop)
+        return emb_d, self.visual_crop(demos.crop.to(emb_d.device).float() / 255)
 
 
 def _rows(out: HeadOutput, idx: Tensor) -> HeadOutput:

@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# The state track (observation.environment_state + agent_pos, no images) on 2 CPU cores: collect, train every
+# policy type, validate, meta-test (the paper's Table 1 in the state track; results/state_track/).
+# Every step resumes: collections skip what is staged, lerobot-train resumes from its last checkpoint,
+# scan-fewshot-eval reuses finished pieces. Run it whole, or one step:
+#   bash examples/recipe_state.sh [collect|train|test|all]
+# Knobs: TASK=pp|ppp, TYPES="scan bc ..." (policy types), STEPS, OUT, DATA, TRIALS (per novel env).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
+BIN=.venv/bin
+TASK=${TASK:-pp}
+DATA=${DATA:-data/state}
+OUT=${OUT:-outputs/state_track/$TASK}
+STEPS=${STEPS:-6000}
+TRIALS=${TRIALS:-20}
+TYPES=${TYPES:-"scan bc taskemb tanet metabc"}
+GYM_ID=$([ "$TASK" = ppp ] && echo ScanPickPlacePush-v0 || echo ScanPickPlace-v0)
+COLLECT="$BIN/gym-scan-collect --task $TASK --obs-type state --env-indices all --workers 2"
+
+collect() {
+  # Panda playouts of all 110 base envs, noise-injected (DART: execute expert + N(0, 1 cm), 1 % gripper flip).
+  $COLLECT --split base --robot panda --episodes-per-env 16 --seed 0 --action-noise 0.01 --gripper-flip 0.01 \
+    --root $DATA/${TASK}_base_panda_dart --repo-id local/scan_${TASK}_base_panda_dart_state
+  # Clean demos: UR5e of the base envs (training demos, different expert), UR5e and Panda of the novel envs.
+  $COLLECT --split base --robot ur5e --episodes-per-env 6 --seed 0 \
+    --root $DATA/${TASK}_base_ur5e --repo-id local/scan_${TASK}_base_ur5e_state
+  $COLLECT --split novel --robot ur5e --episodes-per-env 6 --seed 100 \
+    --root $DATA/${TASK}_novel_ur5e --repo-id local/scan_${TASK}_novel_ur5e_state
+  $COLLECT --split novel --robot panda --episodes-per-env 6 --seed 100 \
+    --root $DATA/${TASK}_novel_panda --repo-id local/scan_${TASK}_novel_panda_state
+}
+
+policy_args() {
+  # metabc: DAML (learned inner loss) with different-expert demos, as in the paper.
+  case "$1" in metabc) echo "--policy.algorithm=daml" ;; *) echo "" ;; esac
+}
+
+train() {
+  local type
+  for type in $TYPES; do
+    local run=$OUT/train_$type last=$OUT/train_$type/checkpoints/last/pretrained_model/train_config.json
+    if [ -f "$run/checkpoints/$(printf %06d "$STEPS")/pretrained_model/config.json" ]; then continue; fi
+    if [ -f "$last" ]; then
+      $BIN/lerobot-train --config_path="$last" --resume=true
+    else
+      # shellcheck disable=SC2046
+      $BIN/lerobot-train --policy.type=$type --policy.obs_type=state --policy.device=cpu \
+        --policy.push_to_hub=false $(policy_args "$type") \
+        --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e_state \
+        --dataset.repo_id=local/scan_${TASK}_base_panda_dart_state --dataset.root=$DATA/${TASK}_base_panda_dart \
+        --batch_size=8 --num_workers=0 --steps="$STEPS" --save_freq=1000 --log_freq=100 --seed=1 \
+        --output_dir="$run"
+    fi
+  done
+}
+
+test_all() {
+  local type ckpt
+  for type in $TYPES; do
+    ckpt=$OUT/train_$type/checkpoints/last/pretrained_model
+    for expert in ur5e panda; do
+      $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$expert \
+        --shots 5 1 --env-indices all --episodes-per-env "$TRIALS" --workers 2 \
+        --output-dir $OUT/test_${type}_$expert
+    done
+    $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
+      --shots 5 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --swap-demos \
+      --output-dir $OUT/test_${type}_ur5e_swapped
+  done
+}
+
+case "${1:-all}" in
+  collect) collect ;;
+  train) train ;;
+  test) test_all ;;
+  all) collect; train; test_all ;;
+  *) echo "usage: bash examples/recipe_state.sh [collect|train|test|all]" >&2; exit 2 ;;
+esac
