@@ -183,7 +183,7 @@ def test_docstring_documents_every_observation_key_and_argument() -> None:
     import inspect
 
     doc = ScanEnv.__doc__
-    for key in ("pixels/front", "pixels/crop", "depth", "agent_pos"):
+    for key in ("pixels/front", "pixels/crop", "depth", "agent_pos", "environment_state"):
         assert f"``{key}``" in doc
     for name in inspect.signature(ScanEnv.__init__).parameters:
         if name != "self":
