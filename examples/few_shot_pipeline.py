@@ -9,12 +9,19 @@
 4. `scan-fewshot-eval` on novel environments the policy never saw (K-shot, different expert), giving the
    paper's success mean ± std over environments and per-stage success, as JSON + PNG.
 
-Every step is skipped when its output is already complete, so an interrupted run continues where it stopped.
-The default scale (`--scale tiny`) is the embedded demo: it runs in minutes on 2 CPU cores and proves the
-pipeline works; it is far too small to learn the task. `--scale cpu` is the recipe of the first real run
-reported in the README (about an hour on 2 cores).
+Two tracks run by default (`--track both`):
 
-    python examples/few_shot_pipeline.py [--scale tiny|cpu] [--policy scan|bc|taskemb|tanet|metabc]
+- **state** (`observation.environment_state`, no images): a policy that imitates, trained in a few minutes
+  on 2 CPU cores, evaluated on novel environments next to the swap control (demos of the reverse
+  environment: a policy that reads its demos must then fail), and the shipped checkpoint
+  `checkpoints/scan_pp_state` evaluated the same way.
+- **images** (the paper's inputs): the tiny embedded pipeline, which proves every stage works in minutes;
+  it is far too small to learn the task (see the README's status).
+
+Every step is skipped when its output is already complete, so an interrupted run continues where it stopped.
+`--scale cpu` is the recipe of the first real image run reported in the README (about an hour on 2 cores).
+
+    python examples/few_shot_pipeline.py [--track both|state|images] [--scale tiny|cpu] [--policy scan|...]
 """
 
 from __future__ import annotations
@@ -43,6 +50,9 @@ class Scale:
     max_demo_frames: int  # demos subsampled to this many frames in training and evaluation
     episodes_per_env: int  # meta-test trials per novel environment (paper: 20)
     shots: tuple[int, ...]
+    collect_flags: tuple[str, ...] = ()  # extra gym-scan-collect flags of the playouts
+    policy_flags: tuple[str, ...] = ("--policy.preset=cpu",)
+    obs_type: str = "all"  # gym-scan-collect --obs-type
 
 
 # Every third base environment (all 11 target bowls, both slots) and one novel environment per target bowl,
@@ -54,6 +64,14 @@ SCALES = {
     # The first real run of the README (about 15-45 min of training per policy on 2 CPU cores).
     "cpu": Scale(BASE_EVERY_THIRD, 6, NOVEL_BALANCED, 5, 500, 16, 10, 5, (5,)),
 }
+# The state track: all base environments, noise-injected playouts (DART), demos as environment states.
+STATE_SCALE = Scale(
+    "all", 4, NOVEL_BALANCED, 6, 2500, 8, 25, 5, (5,),
+    collect_flags=("--action-noise=0.01", "--gripper-flip=0.01"),
+    policy_flags=("--policy.obs_type=state",),
+    obs_type="state",
+)  # fmt: skip
+SHIPPED_STATE_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
 # Baselines' own settings in the different-expert setting of the pipeline (UR5e demos, Panda agent).
 # TaskEmb keeps its own max_demo_frames default (2: it only reads first and last frames).
 POLICY_FLAGS = {"metabc": ["--policy.algorithm=daml"]}
@@ -82,7 +100,9 @@ def run(cmd: list[str], log: Path) -> None:
     print(f"[pipeline] done in {time.time() - start:.0f} s (log: {log})", flush=True)
 
 
-def collect(out: Path, task: str, split: str, robot: str, envs: str, episodes: int, seed: int) -> Path:
+def collect(
+    out: Path, task: str, split: str, robot: str, envs: str, episodes: int, seed: int, *flags: str
+) -> Path:
     root = out / "data" / f"{task}_{split}_{robot}"
     if (root / "meta" / "info.json").exists():
         print(f"[pipeline] {root} exists, skipping collection")
@@ -99,6 +119,7 @@ def collect(out: Path, task: str, split: str, robot: str, envs: str, episodes: i
             f"--root={root}",
             f"--repo-id=local/scan_{task}_{split}_{robot}",
             "--workers=2",
+            *flags,
         ],
         out / "logs" / f"collect_{task}_{split}_{robot}.log",
     )
@@ -114,7 +135,7 @@ def train(out: Path, policy: str, task: str, playouts: Path, demos: Path, scale:
     cmd = [
         console_script("lerobot-train"),
         f"--policy.type={policy}",
-        "--policy.preset=cpu",
+        *scale.policy_flags,
         "--policy.device=cpu",
         "--policy.push_to_hub=false",
         *POLICY_FLAGS.get(policy, []),
@@ -141,44 +162,76 @@ def train(out: Path, policy: str, task: str, playouts: Path, demos: Path, scale:
     return checkpoint
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scale", choices=sorted(SCALES), default="tiny")
-    parser.add_argument("--policy", default="scan", help="scan or a baseline: bc, taskemb, tanet, metabc")
-    parser.add_argument("--task", choices=["pp", "ppp"], default="pp")
-    parser.add_argument("--output-dir", type=Path, default=None, help="default: outputs/pipeline_<scale>")
-    args = parser.parse_args(argv)
-    scale = SCALES[args.scale]
-    out = args.output_dir or Path("outputs") / f"pipeline_{args.scale}"
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    gym_id = {"pp": "ScanPickPlace-v0", "ppp": "ScanPickPlacePush-v0"}[args.task]
-
-    start = time.time()
-    playouts = collect(out, args.task, "base", "panda", scale.base_envs, scale.base_episodes, seed=0)
-    base_demos = collect(out, args.task, "base", "ur5e", scale.base_envs, scale.base_episodes, seed=0)
-    novel_demos = collect(out, args.task, "novel", "ur5e", scale.novel_envs, scale.novel_demos, seed=100)
-    checkpoint = train(out, args.policy, args.task, playouts, base_demos, scale)
-    eval_dir = out / "eval" / args.policy
+def fewshot_eval(
+    out: Path, name: str, checkpoint: Path, task: str, novel_demos: Path, scale: Scale, *flags: str
+) -> Path:
+    eval_dir = out / "eval" / name
+    gym_id = {"pp": "ScanPickPlace-v0", "ppp": "ScanPickPlacePush-v0"}[task]
     run(
         [
             console_script("scan-fewshot-eval"),
             f"--policy-path={checkpoint}",
             f"--task={gym_id}",
             f"--demo-root={novel_demos}",
-            f"--demo-repo-id=local/scan_{args.task}_novel_ur5e",
+            f"--demo-repo-id=local/scan_{task}_novel_ur5e",
             f"--env-indices={scale.novel_envs}",
             f"--episodes-per-env={scale.episodes_per_env}",
             "--shots",
             *map(str, scale.shots),
             f"--output-dir={eval_dir}",
+            *flags,
         ],
-        out / "logs" / f"eval_{args.policy}.log",
+        out / "logs" / f"eval_{name}.log",
     )
-    results = json.loads((eval_dir / "results.json").read_text())
+    return eval_dir
+
+
+def pipeline(out: Path, policy: str, task: str, scale: Scale, shipped: Path | None = None) -> list[str]:
+    """Collect, train and meta-test one track; returns the result lines to print."""
+    obs = f"--obs-type={scale.obs_type}"
+    base = (scale.base_envs, scale.base_episodes)
+    playouts = collect(out, task, "base", "panda", *base, 0, obs, *scale.collect_flags)
+    base_demos = collect(out, task, "base", "ur5e", *base, 0, obs)
+    novel_demos = collect(out, task, "novel", "ur5e", scale.novel_envs, scale.novel_demos, 100, obs)
+    checkpoint = train(out, policy, task, playouts, base_demos, scale)
+    runs = {policy: checkpoint}
+    if shipped is not None and (shipped / "config.json").exists():
+        runs[f"shipped_{shipped.name}"] = shipped
+    lines = []
+    for name, path in runs.items():
+        controls = {"": ()} if scale.obs_type != "state" else {"": (), "_swapped": ("--swap-demos",)}
+        for suffix, flags in controls.items():
+            eval_dir = fewshot_eval(out, name + suffix, path, task, novel_demos, scale, *flags)
+            results = json.loads((eval_dir / "results.json").read_text())
+            for shots, summary in results["shots"].items():
+                lines.append(
+                    f"  {name + suffix:28s} K={shots}: success {format_mean_std(summary)} over "
+                    f"{summary['n_envs']} novel environments ({eval_dir / 'results.json'})"
+                )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--track", choices=["both", "state", "images"], default="both")
+    parser.add_argument("--scale", choices=sorted(SCALES), default="tiny", help="of the image track")
+    parser.add_argument("--policy", default="scan", help="scan or a baseline: bc, taskemb, tanet, metabc")
+    parser.add_argument("--task", choices=["pp", "ppp"], default="pp")
+    parser.add_argument("--output-dir", type=Path, default=None, help="default: outputs/pipeline_<scale>")
+    args = parser.parse_args(argv)
+    out = args.output_dir or Path("outputs") / f"pipeline_{args.scale}"
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+    start = time.time()
+    lines = []
+    if args.track in ("both", "state"):
+        shipped = SHIPPED_STATE_CHECKPOINT if args.task == "pp" else None
+        lines += ["state track:", *pipeline(out / "state", args.policy, args.task, STATE_SCALE, shipped)]
+    if args.track in ("both", "images"):
+        lines += ["image track:", *pipeline(out / "images", args.policy, args.task, SCALES[args.scale])]
     minutes = (time.time() - start) / 60
-    print(f"\n[pipeline] finished in {minutes:.1f} min; results: {eval_dir / 'results.json'}")
-    for shots, summary in results["shots"].items():
-        print(f"  K={shots}: success {format_mean_std(summary)} over {summary['n_envs']} novel environments")
+    print(f"\n[pipeline] finished in {minutes:.1f} min")
+    print("\n".join(lines))
     return 0
 
 

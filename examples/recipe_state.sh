@@ -61,11 +61,11 @@ test_all() {
     ckpt=$OUT/train_$type/checkpoints/last/pretrained_model
     for expert in ur5e panda; do
       $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$expert \
-        --shots 5 1 --env-indices all --episodes-per-env "$TRIALS" --workers 2 \
+        --shots 5 1 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --render-size 96 \
         --output-dir $OUT/test_${type}_$expert
     done
     $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
-      --shots 5 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --swap-demos \
+      --shots 5 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --render-size 96 --swap-demos \
       --output-dir $OUT/test_${type}_ur5e_swapped
   done
 }

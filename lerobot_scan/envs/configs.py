@@ -66,6 +66,8 @@ class ScanEnvConfig(EnvConfig):
         image_size: side of the observation images (must match the training data).
         obs_type: "pixels_agent_pos" (cameras + EE state, the paper), "state" (environment state + EE state,
             renders nothing: the state track) or "all".
+        render_size: side of the frames of lerobot-eval's rollout videos (it renders 10 episodes per
+            environment); smaller is faster, which matters most in the state track.
         env_indices: environments of the split to build; None = all of them.
         max_episode_steps: time limit (100 in the paper, supp. Table 4).
     """
@@ -75,6 +77,7 @@ class ScanEnvConfig(EnvConfig):
     robot: str = "panda"
     image_size: int = 64
     obs_type: str = "pixels_agent_pos"
+    render_size: int = 256
     env_indices: list[int] | None = None
     max_episode_steps: int = 100
     fps: int = 10
@@ -127,6 +130,7 @@ class ScanEnvConfig(EnvConfig):
             "image_size": self.image_size,
             "obs_type": self.obs_type,
             "render_mode": "rgb_array",
+            "render_size": self.render_size,
             "max_episode_steps": self.max_episode_steps,
         }
 

@@ -62,6 +62,7 @@ class FewShotRun:
     max_episode_steps: int = 100
     device: str = "cpu"
     workers: int = 1  # parallel lerobot-eval processes over disjoint environment subsets
+    render_size: int = 256  # side of the rollout videos' frames
 
     def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The `lerobot-eval` command line of one K-shot run over ``env_indices`` (default: the run's)."""
@@ -78,6 +79,7 @@ class FewShotRun:
             f"--env.split={self.split}",
             f"--env.max_episode_steps={self.max_episode_steps}",
             f"--env.obs_type={env_obs_type(self.policy_path)}",
+            f"--env.render_size={self.render_size}",
             f"--eval.n_episodes={self.episodes_per_env}",
             f"--eval.batch_size={self.batch_size}",
             "--eval.use_async_envs=false",
@@ -188,6 +190,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-episode-steps", type=int, default=100, help="trial length limit (paper: 100)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--swap-demos", action="store_true", help="condition each env on its reverse env's demos")
+    p.add_argument(
+        "--render-size",
+        type=int,
+        default=256,
+        help="side of the rollout videos (10 per env); smaller is faster",
+    )
     p.add_argument("--output-dir", type=Path, default=Path("outputs/fewshot_eval"))
     return p
 
@@ -229,6 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         max_episode_steps=args.max_episode_steps,
         device=args.device,
         workers=max(1, args.workers),
+        render_size=args.render_size,
     )
     for shots in args.shots:
         summary = summarize_eval_info(run.run(shots, args.output_dir / f"k{shots}"), NUM_STAGES[args.task])
