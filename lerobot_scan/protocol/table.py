@@ -3,8 +3,8 @@
 Reads ``<results-dir>/<task>/test_<type>_<expert>[_swapped]/results.json`` (the layout
 ``examples/recipe_state.sh test`` writes; task ``pp`` or ``ppp``, expert ``ur5e`` = different expert,
 ``panda`` = same expert) and writes ``table1.md`` and ``table1.json`` into ``<results-dir>``: success
-mean ± std over environments for K = 1 and 5, the swapped-demos control and the success by target slot. Missing runs are
-left blank, so the table can be built while evaluations are still running.
+mean ± std over environments for K = 1 and 5, the swapped-demos control and the success by target slot.
+Missing runs are left blank, so the table can be built while evaluations are still running.
 
     scan-table results/state_track
 """
