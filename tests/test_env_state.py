@@ -35,8 +35,8 @@ def test_names_shape_and_values(env_id: str, dim: int) -> None:
     assert len(names) == dim == obs["environment_state"].shape[0] and len(set(names)) == dim
     state = dict(zip(names, obs["environment_state"], strict=True))
     u: ScanEnv = env.unwrapped
-    np.testing.assert_allclose([state["cube_x"], state["cube_y"], state["cube_z"]], u.object_positions()["cube"],
-                               atol=1e-6)  # fmt: skip
+    cube = [state["cube_x"], state["cube_y"], state["cube_z"]]
+    np.testing.assert_allclose(cube, u.object_positions()["cube"], atol=1e-6)
     environment = u.environment
     front = environment.target if environment.target_slot == "front" else environment.distractor
     assert state["front_bowl_sides"] == front.sides
