@@ -127,3 +127,40 @@ def test_train_then_eval(collected, tmp_path):
         cwd=tmp_path)  # fmt: skip
     tuned = json.loads((ft_dir / "checkpoints/last/pretrained_model/config.json").read_text())
     assert tuned["lr"] == 2e-5 and tuned["demo_root"] == str(collected)
+
+
+@pytest.fixture(scope="module")
+def collected_state(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("data_state") / "pp_novel_panda_state"
+    run([str(BIN / "gym-scan-collect"), "--task", "pp", "--split", "novel", "--robot", "panda", "--obs-type",
+         "state", "--env-indices", "0,7", "--episodes-per-env", "3", "--workers", "1", "--root", str(root)],
+        cwd=root.parent)  # fmt: skip
+    return root
+
+
+@pytest.mark.parametrize("policy_type", ["scan", "bc", "taskemb", "tanet", "metabc-maml", "metabc-daml"])
+def test_state_track_trains_and_evaluates_every_type(policy_type, collected_state, tmp_path):
+    """The state track through the real CLIs: no camera in the data, none in the eval env."""
+    info = json.loads((collected_state / "meta" / "info.json").read_text())
+    assert not any(f.get("dtype") in ("image", "video") for f in info["features"].values())
+    names = info["features"]["observation.environment_state"]["names"]
+    assert names[:4] == ["cube_x", "cube_y", "cube_z", "cube_yaw"] and len(names) == 22
+    type_name, _, algorithm = policy_type.partition("-")
+    train_dir = tmp_path / "train"
+    run([str(BIN / "lerobot-train"), "--dataset.repo_id=local/state", f"--dataset.root={collected_state}",
+         f"--policy.type={type_name}", "--policy.obs_type=state", "--policy.device=cpu",
+         "--policy.push_to_hub=false", "--policy.n_demos=2", "--steps=2", "--save_freq=2", "--batch_size=2",
+         "--num_workers=0", f"--output_dir={train_dir}",
+         *([f"--policy.algorithm={algorithm}"] if algorithm else [])], cwd=tmp_path)  # fmt: skip
+    ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"
+    config = json.loads((ckpt / "config.json").read_text())
+    assert config["obs_type"] == "state"
+    assert set(config["input_features"]) == {"observation.state", "observation.environment_state"}
+    # scan-fewshot-eval picks --env.obs_type=state from the checkpoint; env 7 is env 0 reversed.
+    out_dir = tmp_path / "fewshot"
+    out = run([str(BIN / "scan-fewshot-eval"), f"--policy-path={ckpt}", f"--demo-root={collected_state}",
+               "--shots", "2", "--env-indices=0,7", "--episodes-per-env=1", "--max-episode-steps=3",
+               "--render-size=32", "--swap-demos", f"--output-dir={out_dir}"], cwd=tmp_path)  # fmt: skip
+    assert "--env.obs_type=state" in out
+    results = json.loads((out_dir / "results.json").read_text())
+    assert results["shots"]["2"]["n_envs"] == 2 and results["swapped_demos"]

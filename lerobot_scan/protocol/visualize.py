@@ -60,7 +60,11 @@ def record_playout(
     cfg.n_demos, cfg.demo_root, cfg.demo_seed = n_demos, str(demo_root), seed
     cfg.demo_repo_id = demo_repo_id or cfg.demo_repo_id
     env_cfg = ScanEnvConfig(
-        task=task, split=split, env_indices=[env_index], max_episode_steps=max_episode_steps
+        task=task,
+        split=split,
+        env_indices=[env_index],
+        max_episode_steps=max_episode_steps,
+        obs_type="state" if getattr(cfg, "obs_type", "images") == "state" else "pixels_agent_pos",
     )
     envs = make_env(env_cfg, n_envs=1, use_async_envs=False)
     env = envs[task][env_index]
