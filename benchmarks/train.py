@@ -10,12 +10,17 @@ windows, the training path before them). Policies run one after the other (DataL
 otherwise share the cores); medians over ``--repeats`` steps. Targets: SCAN >= 0.5x BC and >= 10x scan_w1.
 
 The default dataset is synthetic with 37 tasks (the number of distinct environments that made SCAN's
-demo encoding dominate), 6 episodes each, ~40 frames, 64 px; ``--root`` times a real dataset instead:
+demo encoding dominate), 6 episodes each, ~40 frames, 64 px; ``--root`` times a real dataset instead.
+``--obs-type state`` times the state track (``observation.environment_state`` MLPs instead of the visual
+heads; ACT then runs on the environment state too) on a dataset given with ``--root``:
 
     .venv/bin/python benchmarks/train.py --threads 1
     .venv/bin/python benchmarks/train.py --threads 1 --root data/pp_base_panda_dart \\
         --repo-id local/scan_pp_base_panda_dart --demo-root data/pp_base_ur5e \\
         --demo-repo-id local/scan_pp_base_ur5e
+    .venv/bin/python benchmarks/train.py --threads 1 --obs-type state --states 128 \
+        --root data/state/pp_base_panda_dart --repo-id local/scan_pp_base_panda_dart_state \
+        --demo-root data/state/pp_base_ur5e --demo-repo-id local/scan_pp_base_ur5e_state
 """
 
 from __future__ import annotations
@@ -41,12 +46,16 @@ from lerobot_scan.training import make_training_setup
 
 
 def policy_configs(
-    window: int, demo_root: str | None, demo_repo_id: str | None, demo_frames: int | None = None
+    window: int,
+    demo_root: str | None,
+    demo_repo_id: str | None,
+    demo_frames: int | None = None,
+    obs_type: str = "images",
 ) -> dict[str, PreTrainedConfig]:
     """SCAN, the baselines (cpu preset, K = 5, windows of ``window``), SCAN without windows, and ACT.
     ``demo_frames`` overrides the preset's demo length (TaskEmb keeps its first and last frame)."""
     common = dict(device="cpu", push_to_hub=False, preset="cpu", n_demos=5, train_window=window,
-                  demo_root=demo_root, demo_repo_id=demo_repo_id)  # fmt: skip
+                  demo_root=demo_root, demo_repo_id=demo_repo_id, obs_type=obs_type)  # fmt: skip
     taskemb = dict(common)
     if demo_frames is not None:
         common["max_demo_frames"] = demo_frames
@@ -102,18 +111,23 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=8)
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--only", nargs="*", default=None, help="subset of the policies")
+    parser.add_argument("--obs-type", choices=["images", "state"], default="images", help="policy track")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    if args.obs_type == "state" and args.root is None:
+        parser.error("--obs-type state needs --root: a dataset with observation.environment_state")
 
     with tempfile.TemporaryDirectory() as tmp:
         root = args.root
         if root is None:
             root = Path(tmp) / "synthetic"
             make_synthetic_dataset(root, n_tasks=37, episodes_per_task=6, episode_length=38, image_size=64)
-        configs = policy_configs(args.window, args.demo_root, args.demo_repo_id, args.demo_frames)
+        configs = policy_configs(
+            args.window, args.demo_root, args.demo_repo_id, args.demo_frames, args.obs_type
+        )
         results = {}
         for name, cfg in configs.items():
             if args.only and name not in args.only:
@@ -123,7 +137,8 @@ def main() -> None:
             print(f"  {name}: {seconds:.3f} s/step, {real / seconds:.1f} states/s", flush=True)
 
     source = root if args.root else "synthetic: 37 tasks x 6 episodes x 38-42 frames, 64 px"
-    print(f"dataset {args.repo_id} ({source}); {args.states} states/step, W = {args.window}, "
+    print(f"dataset {args.repo_id} ({source}); {args.obs_type} track; {args.states} states/step, "
+          f"W = {args.window}, "
           f"demo frames {args.demo_frames or 'preset'}, "
           f"{args.num_workers} DataLoader worker(s), {torch.get_num_threads()} torch thread(s), "
           f"median of {args.repeats} steps")  # fmt: skip

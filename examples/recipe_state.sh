@@ -4,7 +4,8 @@
 # Every step resumes: collections skip what is staged, lerobot-train resumes from its last checkpoint,
 # scan-fewshot-eval reuses finished pieces. Run it whole, or one step:
 #   bash examples/recipe_state.sh [collect|train|test|all]
-# Knobs: TASK=pp|ppp, TYPES="scan bc ..." (policy types), STEPS, OUT, DATA, TRIALS (per novel env).
+# Knobs: TASK=pp|ppp, TYPES="scan bc ..." (policy types), STEPS, OUT, DATA; for test: TRIALS (per novel
+# env, paper: 20), SHOTS ("5 1"), EXPERTS ("ur5e panda"), SWAP (1 = run the swapped-demos control), WORKERS.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
@@ -14,6 +15,11 @@ DATA=${DATA:-data/state}
 OUT=${OUT:-outputs/state_track/$TASK}
 STEPS=${STEPS:-6000}
 TRIALS=${TRIALS:-20}
+SHOTS=${SHOTS:-"5 1"}
+EXPERTS=${EXPERTS:-"ur5e panda"}
+SWAP=${SWAP:-1}
+WORKERS=${WORKERS:-2}
+EXTRA=${EXTRA:-}  # extra lerobot-train flags, e.g. "--policy.appearance_noise=0"
 TYPES=${TYPES:-"scan bc taskemb tanet metabc"}
 GYM_ID=$([ "$TASK" = ppp ] && echo ScanPickPlacePush-v0 || echo ScanPickPlace-v0)
 COLLECT="$BIN/gym-scan-collect --task $TASK --obs-type state --env-indices all --workers 2"
@@ -46,7 +52,7 @@ train() {
     else
       # shellcheck disable=SC2046
       $BIN/lerobot-train --policy.type=$type --policy.obs_type=state --policy.device=cpu \
-        --policy.push_to_hub=false $(policy_args "$type") \
+        --policy.push_to_hub=false $(policy_args "$type") $EXTRA \
         --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e_state \
         --dataset.repo_id=local/scan_${TASK}_base_panda_dart_state --dataset.root=$DATA/${TASK}_base_panda_dart \
         --batch_size=8 --num_workers=0 --steps="$STEPS" --save_freq=1000 --log_freq=100 --seed=1 \
@@ -56,17 +62,22 @@ train() {
 }
 
 test_all() {
-  local type ckpt
+  # The paper's protocol on all 56 novel envs: K-shot with UR5e demos (different expert) and Panda demos
+  # (same expert), and the swapped-demos control (each env conditioned on its reverse env's demos).
+  local type ckpt expert
   for type in $TYPES; do
     ckpt=$OUT/train_$type/checkpoints/last/pretrained_model
-    for expert in ur5e panda; do
+    for expert in $EXPERTS; do
+      # shellcheck disable=SC2086
       $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$expert \
-        --shots 5 1 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --render-size 96 \
+        --shots $SHOTS --env-indices all --episodes-per-env "$TRIALS" --workers "$WORKERS" --render-size 64 \
         --output-dir $OUT/test_${type}_$expert
     done
-    $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
-      --shots 5 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --render-size 96 --swap-demos \
-      --output-dir $OUT/test_${type}_ur5e_swapped
+    if [ "$SWAP" = 1 ]; then
+      $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
+        --shots 5 --env-indices all --episodes-per-env "$TRIALS" --workers "$WORKERS" --render-size 64 \
+        --swap-demos --output-dir $OUT/test_${type}_ur5e_swapped
+    fi
   done
 }
 

@@ -43,8 +43,10 @@ def main() -> None:
     policy = get_policy_class(config["type"]).from_pretrained(args.policy_path)
     policy.config.demo_root, policy.config.demo_repo_id = str(args.demo_root), "local/demos"
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.policy_path))
-    env_pre, _ = make_env_pre_post_processors(ScanEnvConfig(task=args.task, split=args.split), policy.config)
-    env = gym.make(args.task, split=args.split, env_index=args.env_index)
+    obs_type = "state" if config.get("obs_type") == "state" else "pixels_agent_pos"
+    env_cfg = ScanEnvConfig(task=args.task, split=args.split, obs_type=obs_type)
+    env_pre, _ = make_env_pre_post_processors(env_cfg, policy.config)
+    env = gym.make(args.task, split=args.split, env_index=args.env_index, obs_type=obs_type)
     scan = env.unwrapped
     obs, info = env.reset(seed=args.seed)
     policy.reset()

@@ -40,8 +40,9 @@ def model_card(config: dict[str, Any], card: dict[str, Any]) -> str:
         "```bash",
         "lerobot-eval --policy.path=<this folder> --policy.device=cpu "
         "--policy.demo_root=<demo dataset of the target environments> --policy.n_demos=5 \\",
-        "  --env.type=scan --env.task=ScanPickPlace-v0 --env.split=novel --eval.batch_size=1 "
-        "--eval.use_async_envs=false",
+        f"  --env.type=scan --env.task={card.get('task', 'ScanPickPlace-v0')} --env.split=novel "
+        + ("--env.obs_type=state " if config.get("obs_type") == "state" else "")
+        + "--eval.batch_size=1 --eval.use_async_envs=false",
         "```",
         "",
     ]

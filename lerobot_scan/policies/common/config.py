@@ -46,6 +46,10 @@ class DemoConditionedConfig(PreTrainedConfig):
         obs_type: "images" (visual heads, the paper) or "state" (MLP encoders of the low-dim state).
         env_state_key: the environment-state feature of the state track.
         state_hidden_dims: hidden layer sizes of the state track's MLP encoders.
+        appearance_noise: state track, training only: std (normalised units) of Gaussian noise on the
+            environment-state dimensions named with ``appearance_suffixes`` (the bowls' colour, shape and
+            size), for playout states and demos; 0 = off. See docs/design.md.
+        appearance_suffixes: which environment-state dimensions get ``appearance_noise``, by name suffix.
         preset: "cpu" (small SA conv trunk, 64 px, 10 demo frames) or "paper" (two SA-ResNet18, 128 px,
             100 demo frames). Same code path; only the defaults of `trunk`, `image_size` and
             `max_demo_frames` differ.
@@ -99,6 +103,8 @@ class DemoConditionedConfig(PreTrainedConfig):
     obs_type: str = "images"
     env_state_key: str = OBS_ENV_STATE
     state_hidden_dims: tuple[int, ...] = (256,)
+    appearance_noise: float = 0.0
+    appearance_suffixes: tuple[str, ...] = ("_r", "_g", "_b", "_sides", "_radius", "_wall_height")
     preset: str = "cpu"
     trunk: str | None = None
     image_size: int | None = None
@@ -161,6 +167,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`train_window` must be at least 1. Got {self.train_window}.")
         if self.gripper_change_weight < 0:
             raise ValueError(f"`gripper_change_weight` must be >= 0. Got {self.gripper_change_weight}.")
+        if self.appearance_noise < 0:
+            raise ValueError(f"`appearance_noise` must be >= 0. Got {self.appearance_noise}.")
         if self.random_shift < 0:
             raise ValueError(f"`random_shift` must be >= 0 pixels. Got {self.random_shift}.")
         if not 0.0 <= self.dropout < 1.0:

@@ -127,9 +127,14 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         self.visual_crop: VisualHead | StateEncoder
         if self._state_track:
             env_dim = config.input_features[config.env_state_key].shape[0]
-            self.visual_rgbd = StateEncoder(env_dim, config.embed_dim, config.state_hidden_dims)
+            self.visual_rgbd = StateEncoder(
+                env_dim, config.embed_dim, config.state_hidden_dims, config.appearance_noise
+            )
             self.visual_crop = StateEncoder(state_dim, config.embed_dim, config.state_hidden_dims)
             self.visual_rgbd.set_statistics((kwargs.get("dataset_stats") or {}).get(config.env_state_key))
+            if dataset_meta is not None:  # (at evaluation the flags come with the weights)
+                names = dataset_meta.features.get(config.env_state_key, {}).get("names")
+                self.visual_rgbd.set_noisy_dims(names, config.appearance_suffixes)
         else:
             head = dict(trunk=config.trunk, embed_dim=config.embed_dim, dropout=config.dropout,
                         image_size=config.image_size)  # fmt: skip

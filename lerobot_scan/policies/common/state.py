@@ -19,12 +19,19 @@ class StateEncoder(nn.Module):
 
     The normalisation lives here rather than in LeRobot's processor because demonstrations, which the policy
     reads itself from the demo dataset, must be normalised exactly like the playout states.
+
+    ``noise`` > 0 adds N(0, noise^2) (in normalised units) to the dimensions flagged by :meth:`set_noisy_dims`
+    in training only, for every frame (playout states and demos alike): the bowls' appearance descriptors,
+    so that a policy trained on 11 base bowls does not key on their exact values and still localises the
+    cube among novel ones (docs/design.md, "State track").
     """
 
-    def __init__(self, in_dim: int, embed_dim: int, hidden_dims: tuple[int, ...]):
+    def __init__(self, in_dim: int, embed_dim: int, hidden_dims: tuple[int, ...], noise: float = 0.0):
         super().__init__()
+        self.noise = noise
         self.register_buffer("loc", torch.zeros(in_dim))
         self.register_buffer("scale", torch.ones(in_dim))
+        self.register_buffer("noise_mask", torch.zeros(in_dim))
         layers: list[nn.Module] = []
         dim = in_dim
         for hidden in (*hidden_dims, embed_dim):
@@ -41,5 +48,18 @@ class StateEncoder(nn.Module):
         self.loc.copy_(mean)
         self.scale.copy_(std.clamp(min=MIN_SCALE))
 
+    def set_noisy_dims(self, names: list[str] | None, suffixes: tuple[str, ...]) -> list[str]:
+        """Flag the dimensions whose name ends with one of ``suffixes``; returns their names."""
+        if names is None:
+            return []
+        if len(names) != self.noise_mask.shape[0]:
+            raise ValueError(f"{len(names)} names for a {self.noise_mask.shape[0]}-d state: {names}")
+        flagged = [name.endswith(tuple(suffixes)) for name in names]
+        self.noise_mask.copy_(torch.tensor(flagged, dtype=torch.float32))
+        return [name for name, f in zip(names, flagged, strict=True) if f]
+
     def forward(self, x: Tensor) -> Tensor:
-        return self.mlp((x.float() - self.loc) / self.scale)
+        x = (x.float() - self.loc) / self.scale
+        if self.training and self.noise > 0:
+            x = x + self.noise * torch.randn_like(x) * self.noise_mask
+        return self.mlp(x)
