@@ -8,7 +8,8 @@ with the new command. The points come from what the policy observes (``observati
 ``observation.state``):
 
 - ``close``: the grasp point, the cube's (x, y) at the grasp height, gripper open;
-- ``release``: above either bowl at its release height, gripper closed on the cube;
+- ``release``: above either bowl at its release height, gripper closed on the cube, the cube held (within
+  4 cm of the TCP: PPP closes the empty gripper again at the same point once the cube is released);
 - ``push_start``: the push start beside the cup's initial position, gripper closed; the new command moves
   the hand along -y.
 
@@ -25,6 +26,7 @@ import numpy as np
 from gym_scan.expert import (
     GRASP_Z,
     GRASPED_OPENING,
+    HELD_DISTANCE,
     PUSH_STANDOFF,
     PUSH_Z,
     RELEASE_CLEARANCE,
@@ -35,10 +37,6 @@ from gym_scan.state import SLOTS
 OPEN_OPENING = 0.9  # observed opening above this: the gripper is open
 DEFAULT_RADIUS = 0.01  # = the experts' arrival tolerance
 PUSH_DIRECTION_MIN = 0.01  # commanded y this far below the TCP's: the command pushes along -y
-
-
-def _column(names: list[str], name: str) -> int:
-    return names.index(name)
 
 
 def change_points(env_state: np.ndarray, names: list[str]) -> dict[str, np.ndarray]:
@@ -63,10 +61,12 @@ def episode_counts(
 ) -> dict[str, tuple[int, int]]:
     """(states near the change point with the old gripper state, of which labelled with the new command)."""
     tcp, opening = state[:, :3], state[:, 3]
+    cube = env_state[:, [names.index(n) for n in ("cube_x", "cube_y", "cube_z")]]
+    held = np.linalg.norm(cube - tcp, axis=1) < HELD_DISTANCE
     is_open_cmd = action[:, -1] >= 0.5
     old_state = {
         "close": opening > OPEN_OPENING,
-        "release": opening < GRASPED_OPENING,
+        "release": (opening < GRASPED_OPENING) & held,
         "push_start": opening < GRASPED_OPENING,
     }
     new_command = {
@@ -106,3 +106,38 @@ def format_check(check: dict[str, dict[str, float]]) -> str:
     return ", ".join(
         f"{change} {c['share']:.1%} ({c['new_command']}/{c['states']})" for change, c in check.items()
     )
+
+
+def check_dataset(root: str, radius: float = DEFAULT_RADIUS) -> dict[str, dict[str, float]]:
+    """The check on a recorded LeRobotDataset (any collection of this project: all record the env state)."""
+    from lerobot.datasets import LeRobotDataset
+
+    from gym_scan.dataset import ACTION_KEY, ENV_STATE_KEY, STATE_KEY
+
+    ds = LeRobotDataset("local/label_check", root=root)
+    table = ds.hf_dataset.with_format("numpy")
+    state, env_state, action, episode = (
+        np.asarray(table[k]) for k in (STATE_KEY, ENV_STATE_KEY, ACTION_KEY, "episode_index")
+    )
+    names = ds.meta.features[ENV_STATE_KEY]["names"]
+    episodes = [
+        (state[episode == e], env_state[episode == e], action[episode == e]) for e in np.unique(episode)
+    ]
+    return label_check(episodes, names, radius)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m gym_scan.labels ROOT [ROOT ...]``: print the label check of recorded datasets."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m gym_scan.labels", description=main.__doc__)
+    parser.add_argument("roots", nargs="+")
+    parser.add_argument("--radius", type=float, default=DEFAULT_RADIUS)
+    args = parser.parse_args(argv)
+    for root in args.roots:
+        print(f"{root}: {format_check(check_dataset(root, args.radius))}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
