@@ -7,6 +7,8 @@ from gym_scan.expert import ScriptedExpert
 
 MAX_EPISODE_STEPS = 100
 ENV_IDS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
+# Goal-conditioned views (gymnasium_robotics.core.GoalEnv) for RL users: gym_scan.goal_env.
+GOAL_ENV_IDS = {"ScanPickPlaceGoal-v0": "pp", "ScanPickPlacePushGoal-v0": "ppp"}
 
 for _name, _task in ENV_IDS.items():
     for _id in (_name, f"gym_scan/{_name}"):
@@ -17,4 +19,13 @@ for _name, _task in ENV_IDS.items():
             kwargs={"task": _task},
         )
 
-__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "ScanEnv", "ScriptedExpert"]
+for _name, _task in GOAL_ENV_IDS.items():
+    for _id in (_name, f"gym_scan/{_name}"):
+        register(
+            id=_id,
+            entry_point="gym_scan.goal_env:ScanGoalEnv",
+            max_episode_steps=MAX_EPISODE_STEPS,
+            kwargs={"task": _task},
+        )
+
+__all__ = ["ENV_IDS", "GOAL_ENV_IDS", "MAX_EPISODE_STEPS", "ScanEnv", "ScriptedExpert"]

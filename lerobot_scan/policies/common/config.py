@@ -46,10 +46,12 @@ class DemoConditionedConfig(PreTrainedConfig):
         obs_type: "images" (visual heads, the paper) or "state" (MLP encoders of the low-dim state).
         env_state_key: the environment-state feature of the state track.
         state_hidden_dims: hidden layer sizes of the state track's MLP encoders.
-        appearance_noise: state track, training only: std (normalised units) of Gaussian noise on the
-            environment-state dimensions named with ``appearance_suffixes`` (the bowls' colour, shape and
-            size), for playout states and demos; 0 = off. See docs/design.md.
-        appearance_suffixes: which environment-state dimensions get ``appearance_noise``, by name suffix.
+        appearance: state track: what the encoder does with the environment-state dimensions named with
+            ``appearance_suffixes`` (the bowls' colour, shape and size): "keep" them, or "drop" them (zeroed,
+            in training and evaluation: the policy sees positions only). See docs/design.md.
+        appearance_noise: state track, training only, with appearance="keep": std (normalised units) of
+            Gaussian noise on those dimensions, for playout states and demos; 0 = off.
+        appearance_suffixes: which environment-state dimensions are appearance, by name suffix.
         preset: "cpu" (small SA conv trunk, 64 px, 10 demo frames) or "paper" (two SA-ResNet18, 128 px,
             100 demo frames). Same code path; only the defaults of `trunk`, `image_size` and
             `max_demo_frames` differ.
@@ -103,6 +105,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     obs_type: str = "images"
     env_state_key: str = OBS_ENV_STATE
     state_hidden_dims: tuple[int, ...] = (256,)
+    appearance: str = "keep"
     appearance_noise: float = 0.0
     appearance_suffixes: tuple[str, ...] = ("_r", "_g", "_b", "_sides", "_radius", "_wall_height")
     preset: str = "cpu"
@@ -167,6 +170,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`train_window` must be at least 1. Got {self.train_window}.")
         if self.gripper_change_weight < 0:
             raise ValueError(f"`gripper_change_weight` must be >= 0. Got {self.gripper_change_weight}.")
+        if self.appearance not in ("keep", "drop"):
+            raise ValueError(f"`appearance` must be 'keep' or 'drop'. Got {self.appearance!r}.")
         if self.appearance_noise < 0:
             raise ValueError(f"`appearance_noise` must be >= 0. Got {self.appearance_noise}.")
         if self.random_shift < 0:

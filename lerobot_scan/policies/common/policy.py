@@ -128,7 +128,11 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         if self._state_track:
             env_dim = config.input_features[config.env_state_key].shape[0]
             self.visual_rgbd = StateEncoder(
-                env_dim, config.embed_dim, config.state_hidden_dims, config.appearance_noise
+                env_dim,
+                config.embed_dim,
+                config.state_hidden_dims,
+                config.appearance_noise,
+                config.appearance == "drop",
             )
             self.visual_crop = StateEncoder(state_dim, config.embed_dim, config.state_hidden_dims)
             self.visual_rgbd.set_statistics((kwargs.get("dataset_stats") or {}).get(config.env_state_key))

@@ -23,12 +23,21 @@ class StateEncoder(nn.Module):
     ``noise`` > 0 adds N(0, noise^2) (in normalised units) to the dimensions flagged by :meth:`set_noisy_dims`
     in training only, for every frame (playout states and demos alike): the bowls' appearance descriptors,
     so that a policy trained on 11 base bowls does not key on their exact values and still localises the
-    cube among novel ones (docs/design.md, "State track").
+    cube among novel ones (docs/design.md, "State track"). ``drop=True`` zeroes those dimensions instead, in
+    training and evaluation: the encoder then sees positions only.
     """
 
-    def __init__(self, in_dim: int, embed_dim: int, hidden_dims: tuple[int, ...], noise: float = 0.0):
+    def __init__(
+        self,
+        in_dim: int,
+        embed_dim: int,
+        hidden_dims: tuple[int, ...],
+        noise: float = 0.0,
+        drop: bool = False,
+    ):
         super().__init__()
         self.noise = noise
+        self.drop = drop
         self.register_buffer("loc", torch.zeros(in_dim))
         self.register_buffer("scale", torch.ones(in_dim))
         self.register_buffer("noise_mask", torch.zeros(in_dim))
@@ -60,6 +69,8 @@ class StateEncoder(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         x = (x.float() - self.loc) / self.scale
-        if self.training and self.noise > 0:
+        if self.drop:
+            x = x * (1 - self.noise_mask)
+        elif self.training and self.noise > 0:
             x = x + self.noise * torch.randn_like(x) * self.noise_mask
         return self.mlp(x)
