@@ -47,8 +47,9 @@ class DemoConditionedConfig(PreTrainedConfig):
         env_state_key: the environment-state feature of the state track.
         state_hidden_dims: hidden layer sizes of the state track's MLP encoders.
         appearance: state track: what the encoder does with the environment-state dimensions named with
-            ``appearance_suffixes`` (the bowls' colour, shape and size): "keep" them, or "drop" them (zeroed,
-            in training and evaluation: the policy sees positions only). See docs/design.md.
+            ``appearance_suffixes`` (the bowls' colour, shape and size): "drop" them (the default: zeroed in
+            training and evaluation, the policy sees positions only; measured best) or "keep" them. See
+            docs/design.md.
         appearance_noise: state track, training only, with appearance="keep": std (normalised units) of
             Gaussian noise on those dimensions, for playout states and demos; 0 = off.
         appearance_suffixes: which environment-state dimensions are appearance, by name suffix.
@@ -105,7 +106,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     obs_type: str = "images"
     env_state_key: str = OBS_ENV_STATE
     state_hidden_dims: tuple[int, ...] = (256,)
-    appearance: str = "keep"
+    appearance: str = "drop"
     appearance_noise: float = 0.0
     appearance_suffixes: tuple[str, ...] = ("_r", "_g", "_b", "_sides", "_radius", "_wall_height")
     preset: str = "cpu"
