@@ -182,7 +182,7 @@ def test_missing_features_are_named(tmp_path):
     setup = make_training_setup(small_config(depth_key=None), REPO, tmp_path / "rgb", batch_size=4)
     loss, _ = setup.policy.forward(next(setup.batches()))
     assert math.isfinite(loss.item())
-    with pytest.raises(ValueError, match="lacks the image feature"):
+    with pytest.raises(ValueError, match=r"lacks the feature\(s\) \[.observation.images.depth.\]"):
         DemoBank(REPO, tmp_path / "rgb", RGB_KEY, DEPTH_KEY, max_frames=4)
 
 

@@ -32,7 +32,7 @@ def root(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def config(**overrides) -> ScanConfig:
     kwargs = dict(device="cpu", push_to_hub=False, obs_type="state", n_demos=2, train_window=4,
-                  appearance_noise=1.0)  # fmt: skip
+                  appearance="keep", appearance_noise=1.0)  # fmt: skip
     return ScanConfig(**{**kwargs, **overrides})
 
 
@@ -68,6 +68,16 @@ def test_encoder_normalises_with_the_data_and_perturbs_only_appearance(setup) ->
         bool(m) for m in encoder.noise_mask.tolist()
     ]  # appearance only, training only
     torch.testing.assert_close(clean, (x - encoder.loc) / encoder.scale)
+    # appearance="drop" (the default): the same dimensions are zeroed, in training and evaluation.
+    encoder.drop = True
+    seen.clear()
+    for mode in (encoder.train, encoder.eval):
+        mode()
+        encoder(x)
+    for inputs in seen:
+        assert (inputs[:, encoder.noise_mask.bool()] == 0).all()
+        torch.testing.assert_close(inputs[:, ~encoder.noise_mask.bool()], clean[:, ~encoder.noise_mask.bool()])
+    encoder.drop = False
 
 
 def test_demos_are_environment_state_sequences(setup) -> None:

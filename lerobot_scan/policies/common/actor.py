@@ -55,7 +55,7 @@ class HeadOutput:
 class GaussianGripperHead(nn.Module):
     """Dense LeakyReLU layers, then a Tanh position layer and a softmax open/close layer (supp. Table 3)."""
 
-    def __init__(self, in_dim: int, hidden_dims: tuple[int, ...], n_pos: int):
+    def __init__(self, in_dim: int, hidden_dims: tuple[int, ...], n_pos: int, init_log_sigma: float = 0.0):
         super().__init__()
         layers: list[nn.Module] = []
         for dim in hidden_dims:
@@ -64,7 +64,7 @@ class GaussianGripperHead(nn.Module):
         self.mlp = nn.Sequential(*layers)
         self.position = nn.Linear(in_dim, n_pos)
         self.gripper = nn.Linear(in_dim, 2)
-        self.log_sigma = nn.Parameter(torch.zeros(n_pos))
+        self.log_sigma = nn.Parameter(torch.full((n_pos,), init_log_sigma))
 
     def forward(self, x: Tensor) -> HeadOutput:
         """x: (B, in_dim)."""
@@ -119,6 +119,7 @@ class ActorNet(nn.Module):
         hidden_dims: dense layer sizes of both heads.
         max_len: maximum length of the positional encoding (100 in the paper); later steps use the last row.
         positional_encoding: False leaves PE_1D out (an ablation: the step index can act as a clock).
+        init_log_sigma: initial log standard deviation of both heads' positions (normalised units).
     """
 
     def __init__(
@@ -130,12 +131,13 @@ class ActorNet(nn.Module):
         hidden_dims: tuple[int, ...],
         max_len: int,
         positional_encoding: bool = True,
+        init_log_sigma: float = 0.0,
     ):
         super().__init__()
         self.positional_encoding = positional_encoding
         in_act = 2 * embed_dim + state_dim + task_dim
-        self.action_head = GaussianGripperHead(in_act, hidden_dims, action_dim - 1)
-        self.inverse_model = GaussianGripperHead(4 * embed_dim, hidden_dims, action_dim - 1)
+        self.action_head = GaussianGripperHead(in_act, hidden_dims, action_dim - 1, init_log_sigma)
+        self.inverse_model = GaussianGripperHead(4 * embed_dim, hidden_dims, action_dim - 1, init_log_sigma)
         self.register_buffer("pe", sinusoidal_positional_encoding(max_len, in_act), persistent=False)
 
     def act(

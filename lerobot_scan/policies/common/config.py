@@ -61,6 +61,9 @@ class DemoConditionedConfig(PreTrainedConfig):
         embed_dim: size of the visual embeddings emb^p, emb^crp, emb^d (128, supp. Table 2).
         actor_hidden_dims: dense layer sizes of the ActorNet heads.
         max_episode_len: length of the positional encoding table (100, supp. Table 3).
+        init_log_sigma: initial learnable log-sigma of the position NLLs (normalised action units); the paper
+            gives none. -2 (sigma 0.14, ~5 cm): from 0 (sigma 1, ~35 cm) Adam at lr 2e-4 needs ~10k steps
+            before centimetre errors weigh in the loss (docs/design.md).
         positional_encoding: add PE_1D(t) to the action head's input (the paper's choice); False for the
             ablation that keeps the step out of the policy.
         dropout: dropout after the visual heads' dense layer (0.5, supp. Table 2).
@@ -116,6 +119,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     actor_hidden_dims: tuple[int, ...] = (256, 128)
     max_episode_len: int = 100
     positional_encoding: bool = True
+    init_log_sigma: float = -2.0
     dropout: float = 0.5
 
     # Demonstrations.

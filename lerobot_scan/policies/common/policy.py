@@ -155,6 +155,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             config.actor_hidden_dims,
             config.max_episode_len,
             config.positional_encoding,
+            config.init_log_sigma,
         )
 
         self._demo_bank: DemoBank | None = None

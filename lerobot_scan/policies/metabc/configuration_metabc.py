@@ -48,6 +48,9 @@ class MetaBCConfig(DemoConditionedConfig):
     daml_hidden_dim: int = 32
     daml_kernel_size: int = 5
     daml_num_layers: int = 2
+    # The inner step alpha is tied to the scale of the MAML inner loss (the action head's NLL, ~1/sigma^2):
+    # keep sigma's initial value at 1, the scale alpha = 0.01 was chosen for (the shared default is -2).
+    init_log_sigma: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()

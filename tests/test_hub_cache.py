@@ -1,0 +1,76 @@
+"""Hub-style loading as users do it, offline: the shipped state-track checkpoint laid out in a Hugging Face
+cache (``$HF_HOME/hub/models--<org>--<name>/snapshots/<rev>/``) loads by repo id with
+``ScanPolicy.from_pretrained`` and with ``lerobot-eval --policy.path=<org>/<name>``."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
+REPO_ID = "scan-lerobot/scan_pp_state"
+REVISION = "0123456789abcdef0123456789abcdef01234567"
+
+
+def make_hub_cache(folder: Path, repo_id: str, hf_home: Path) -> Path:
+    """Lay ``folder`` out as the Hub cache does after a download of ``repo_id`` at ``main``."""
+    repo = hf_home / "hub" / f"models--{repo_id.replace('/', '--')}"
+    snapshot = repo / "snapshots" / REVISION
+    shutil.copytree(folder, snapshot)
+    (repo / "refs").mkdir(parents=True)
+    (repo / "refs" / "main").write_text(REVISION)
+    return snapshot
+
+
+@pytest.fixture
+def hub_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    if not (SHIPPED / "model.safetensors").exists():
+        pytest.fail(f"{SHIPPED} is missing: it is part of the repository")
+    home = tmp_path / "hf_home"
+    make_hub_cache(SHIPPED, REPO_ID, home)
+    monkeypatch.setenv("HF_HOME", str(home))
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    return home
+
+
+def test_from_pretrained_by_repo_id_offline(hub_home: Path) -> None:
+    import huggingface_hub.constants as hub_constants
+
+    from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
+
+    # huggingface_hub reads HF_HOME at import; point its cache at the test's.
+    original = hub_constants.HF_HUB_CACHE
+    hub_constants.HF_HUB_CACHE = str(hub_home / "hub")
+    try:
+        policy = ScanPolicy.from_pretrained(REPO_ID)
+    finally:
+        hub_constants.HF_HUB_CACHE = original
+    assert policy.config.obs_type == "state" and policy.config.type == "scan"
+    local = ScanPolicy.from_pretrained(SHIPPED)
+    for (name, a), (_, b) in zip(policy.state_dict().items(), local.state_dict().items(), strict=True):
+        assert a.equal(b), name
+
+
+def test_lerobot_eval_with_a_repo_id(hub_home: Path, tmp_path: Path) -> None:
+    demos = tmp_path / "demos"
+    bin_dir = Path(sys.executable).parent
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    subprocess.run([str(bin_dir / "gym-scan-collect"), "--task", "pp", "--split", "novel", "--robot", "ur5e",
+                    "--obs-type", "state", "--env-indices", "3", "--episodes-per-env", "2", "--workers", "1",
+                    "--root", str(demos)], check=True, env=env, capture_output=True)  # fmt: skip
+    out = tmp_path / "eval"
+    proc = subprocess.run([str(bin_dir / "lerobot-eval"), f"--policy.path={REPO_ID}", "--policy.device=cpu",
+                           f"--policy.demo_root={demos}", "--policy.n_demos=2", "--env.type=scan",
+                           "--env.obs_type=state", "--env.split=novel", "--env.env_indices=[3]",
+                           "--env.render_size=32", "--eval.n_episodes=1", "--eval.batch_size=1",
+                           "--eval.use_async_envs=false", f"--output_dir={out}"],
+                          env=env, capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 1
