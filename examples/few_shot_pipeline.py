@@ -66,7 +66,7 @@ SCALES = {
 }
 # The state track: all base environments, noise-injected playouts (DART), demos as environment states.
 STATE_SCALE = Scale(
-    "all", 4, NOVEL_BALANCED, 6, 2500, 8, 25, 5, (5,),
+    "all", 4, NOVEL_BALANCED, 6, 1500, 8, 25, 5, (5,),
     collect_flags=("--action-noise=0.01", "--gripper-flip=0.01"),
     policy_flags=("--policy.obs_type=state",),
     obs_type="state",
@@ -176,6 +176,7 @@ def fewshot_eval(
             f"--demo-repo-id=local/scan_{task}_novel_ur5e",
             f"--env-indices={scale.novel_envs}",
             f"--episodes-per-env={scale.episodes_per_env}",
+            "--render-size=64",
             "--shots",
             *map(str, scale.shots),
             f"--output-dir={eval_dir}",
