@@ -121,3 +121,13 @@ def test_trains_and_round_trips(setup, tmp_path: Path) -> None:
     policy.reset()
     loaded.reset()
     torch.testing.assert_close(policy.select_action(obs), loaded.select_action(obs))
+
+
+def test_each_training_process_draws_its_own_demos(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """accelerate / torchrun set RANK: ranks must not draw the same demos for the same tasks."""
+    draws = {}
+    for rank in ("0", "1"):
+        monkeypatch.setenv("RANK", rank)
+        policy = make_training_setup(config(), REPO, root, batch_size=2).policy
+        draws[rank] = [policy._rng.integers(1 << 30) for _ in range(4)]
+    assert draws["0"] != draws["1"]

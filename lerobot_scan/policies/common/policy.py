@@ -8,6 +8,7 @@ returns no demo module and gets no task embedding.
 from __future__ import annotations
 
 import abc
+import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -159,7 +160,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         )
 
         self._demo_bank: DemoBank | None = None
-        self._rng = np.random.default_rng(config.demo_seed)
+        # One demo-draw stream per training process (accelerate/torchrun set RANK), so ranks differ.
+        self._rng = np.random.default_rng([config.demo_seed, int(os.environ.get("RANK", "0"))])
         self._user_demos: dict[str, list[Tensor]] = {}
         self._encoded_cache: dict[str, Any] = {}
         self.last_extras: dict[str, dict[str, Tensor]] = {}
