@@ -74,3 +74,16 @@ def test_lerobot_eval_with_a_repo_id(hub_home: Path, tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     info = json.loads((out / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
+
+
+@pytest.mark.parametrize("name", ["scan_pp_state", "scan_ppp_state"])
+def test_shipped_checkpoints_load_without_training_paths(name: str) -> None:
+    from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
+
+    folder = SHIPPED.parent / name
+    policy = ScanPolicy.from_pretrained(folder)
+    assert policy.config.obs_type == "state" and policy.config.demo_root is None
+    assert (
+        "Meta-test" in (folder / "README.md").read_text()
+        and "/work/" not in (folder / "config.json").read_text()
+    )

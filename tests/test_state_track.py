@@ -76,7 +76,9 @@ def test_encoder_normalises_with_the_data_and_perturbs_only_appearance(setup) ->
         encoder(x)
     for inputs in seen:
         assert (inputs[:, encoder.noise_mask.bool()] == 0).all()
-        torch.testing.assert_close(inputs[:, ~encoder.noise_mask.bool()], clean[:, ~encoder.noise_mask.bool()])
+        torch.testing.assert_close(
+            inputs[:, ~encoder.noise_mask.bool()], clean[:, ~encoder.noise_mask.bool()]
+        )
     encoder.drop = False
 
 
