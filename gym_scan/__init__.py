@@ -10,22 +10,14 @@ ENV_IDS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
 # Goal-conditioned views (gymnasium_robotics.core.GoalEnv) for RL users: gym_scan.goal_env.
 GOAL_ENV_IDS = {"ScanPickPlaceGoal-v0": "pp", "ScanPickPlacePushGoal-v0": "ppp"}
 
-for _name, _task in ENV_IDS.items():
-    for _id in (_name, f"gym_scan/{_name}"):
-        register(
-            id=_id,
-            entry_point="gym_scan.env:ScanEnv",
-            max_episode_steps=MAX_EPISODE_STEPS,
-            kwargs={"task": _task},
-        )
-
-for _name, _task in GOAL_ENV_IDS.items():
-    for _id in (_name, f"gym_scan/{_name}"):
-        register(
-            id=_id,
-            entry_point="gym_scan.goal_env:ScanGoalEnv",
-            max_episode_steps=MAX_EPISODE_STEPS,
-            kwargs={"task": _task},
-        )
+for _ids, _entry_point in (
+    (ENV_IDS, "gym_scan.env:ScanEnv"),
+    (GOAL_ENV_IDS, "gym_scan.goal_env:ScanGoalEnv"),
+):
+    for _name, _task in _ids.items():
+        for _id in (_name, f"gym_scan/{_name}"):
+            register(
+                id=_id, entry_point=_entry_point, max_episode_steps=MAX_EPISODE_STEPS, kwargs={"task": _task}
+            )
 
 __all__ = ["ENV_IDS", "GOAL_ENV_IDS", "MAX_EPISODE_STEPS", "ScanEnv", "ScriptedExpert"]

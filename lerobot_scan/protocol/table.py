@@ -40,6 +40,11 @@ def _load(path: Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def _summary_cell(summary: dict[str, Any], run: Path) -> dict[str, Any]:
+    keys = ("success_mean", "success_std", "n_envs", "n_episodes")
+    return {**{k: summary[k] for k in keys}, "by_slot": summary.get("success_by_slot"), "run": str(run)}
+
+
 def collect_rows(root: Path) -> list[dict[str, Any]]:
     """One row per (expert, method) with whatever results exist under ``root``."""
     rows = []
@@ -47,28 +52,14 @@ def collect_rows(root: Path) -> list[dict[str, Any]]:
         for method in TYPES:
             row: dict[str, Any] = {"setting": setting, "method": method, "cells": {}}
             for task in ("pp", "ppp"):
-                results = _load(root / task / f"test_{method}_{expert}" / "results.json")
-                swapped = _load(root / task / f"test_{method}_{expert}_swapped" / "results.json")
+                run = root / task / f"test_{method}_{expert}"
+                results = _load(run / "results.json") or {}
                 for shots in ("1", "5"):
-                    summary = (results or {}).get("shots", {}).get(shots)
-                    if summary is not None:
-                        row["cells"][f"{task}_k{shots}"] = {
-                            "success_mean": summary["success_mean"],
-                            "success_std": summary["success_std"],
-                            "by_slot": summary.get("success_by_slot"),
-                            "n_envs": summary["n_envs"],
-                            "n_episodes": summary["n_episodes"],
-                            "results": str(root / task / f"test_{method}_{expert}" / "results.json"),
-                        }
-                summary = (swapped or {}).get("shots", {}).get("5")
-                if summary is not None:
-                    row["cells"][f"{task}_k5_swapped"] = {
-                        "success_mean": summary["success_mean"],
-                        "success_std": summary["success_std"],
-                        "by_slot": summary.get("success_by_slot"),
-                        "n_envs": summary["n_envs"],
-                        "n_episodes": summary["n_episodes"],
-                    }
+                    if shots in results.get("shots", {}):
+                        row["cells"][f"{task}_k{shots}"] = _summary_cell(results["shots"][shots], run)
+                swapped = _load(run.with_name(run.name + "_swapped") / "results.json") or {}
+                if "5" in swapped.get("shots", {}):
+                    row["cells"][f"{task}_k5_swapped"] = _summary_cell(swapped["shots"]["5"], run)
             row["paper"] = PAPER.get((setting, method))
             if row["cells"]:
                 rows.append(row)
