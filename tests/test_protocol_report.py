@@ -1,6 +1,7 @@
 """The reduction of lerobot-eval results to the paper's numbers (mean ± std over environments, stages)."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -76,3 +77,20 @@ def test_merged_eval_infos_and_slot_split():
     # Base env 0 = (bowl 0, bowl 1): target in front; env 1 = (bowl 0, bowl 2): also front.
     assert by_slot(summary, "base") == {"front": 0.75}
     assert by_slot(summarize_eval_info(_eval_info({10: ([True], [2])}), 2), "base") == {"rear": 1.0}
+
+
+def test_scan_table_reads_a_results_folder(tmp_path: Path) -> None:
+    """Table 1 from a folder laid out as <task>/test_<type>_<expert>[_swapped]/results.json (here the
+    committed state-track results), with the paper's numbers beside ours and the swap control."""
+    import shutil
+
+    from lerobot_scan.protocol.table import main
+
+    root = tmp_path / "results"
+    shutil.copytree(Path(__file__).resolve().parent.parent / "results" / "state_track", root)
+    assert main([str(root)]) == 0
+    table = (root / "table1.md").read_text()
+    scan = next(line for line in table.splitlines() if line.startswith("| differ | SCAN |"))
+    assert "88.04% ± 06.59%" in scan and "60.89 ± 14.70" in scan  # ours, then the paper's PP 1-shot
+    assert json.loads((root / "table1.json").read_text())["rows"]
+    assert main([str(tmp_path / "empty")]) == 2
