@@ -59,6 +59,9 @@ class Scale:
 # alternating front and rear target slots.
 BASE_EVERY_THIRD = ",".join(str(i) for i in range(0, 110, 3))
 NOVEL_BALANCED = "3,7,18,22,33,37,48,52"
+# Four reverse pairs (each bowl pair in both orders: 4 front + 4 rear targets), so the swap control finds
+# every environment's reverse among the collected demos.
+NOVEL_REVERSE_PAIRS = "0,7,16,23,32,39,48,55"
 SCALES = {
     "tiny": Scale("0-3", 6, "0-1", 5, 60, 8, 10, 2, (5,)),
     # The first real run of the README (about 15-45 min of training per policy on 2 CPU cores).
@@ -66,7 +69,7 @@ SCALES = {
 }
 # The state track: all base environments, noise-injected playouts (DART), demos as environment states.
 STATE_SCALE = Scale(
-    "all", 4, NOVEL_BALANCED, 6, 1500, 8, 25, 5, (5,),
+    "all", 4, NOVEL_REVERSE_PAIRS, 6, 1500, 8, 25, 5, (5,),
     collect_flags=("--action-noise=0.01", "--gripper-flip=0.01"),
     policy_flags=("--policy.obs_type=state",),
     obs_type="state",
