@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import functools
 import html
 import io
 import json
@@ -44,6 +45,14 @@ def markdown_table_to_html(text: str) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+@functools.lru_cache(maxsize=8)
+def _open_dataset(root: str):
+    """One open per demo dataset, shared by every rollout of the page."""
+    from lerobot.datasets import LeRobotDataset
+
+    return LeRobotDataset("local/report_demos", root=root)
+
+
 def demo_paths_png(results: dict[str, Any], env_index: int, shots: int) -> str | None:
     """PNG data URI of the cube's (x, y) path in each demo the run conditioned ``env_index`` on."""
     demo_root = Path(results["demo_root"])
@@ -54,13 +63,12 @@ def demo_paths_png(results: dict[str, Any], env_index: int, shots: int) -> str |
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from lerobot.datasets import LeRobotDataset
 
     from gym_scan.bowls import get_environment
     from gym_scan.tasks import get_task
     from lerobot_scan.policies.common.demos import eval_rng
 
-    ds = LeRobotDataset("local/report_demos", root=demo_root)
+    ds = _open_dataset(str(demo_root))
     if "observation.environment_state" not in ds.meta.features:
         return None
     task_name = "ppp" if "Push" in results["task"] else "pp"
