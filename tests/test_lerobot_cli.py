@@ -164,3 +164,22 @@ def test_state_track_trains_and_evaluates_every_type(policy_type, collected_stat
     assert "--env.obs_type=state" in out
     results = json.loads((out_dir / "results.json").read_text())
     assert results["shots"]["2"]["n_envs"] == 2 and results["swapped_demos"]
+
+
+def test_accelerate_two_processes_train_and_resume(collected_state, tmp_path):
+    """LeRobot's multi-process path on CPU: `accelerate launch --multi_gpu` (torchrun, gloo) runs 2 ranks,
+    each with its own demo stream; the checkpoint resumes under the same launcher."""
+    launch = [str(BIN / "accelerate"), "launch", "--multi_gpu", "--num_processes=2", "--num_machines=1",
+              "--mixed_precision=no", "--dynamo_backend=no", "--main_process_port=0"]  # fmt: skip
+    train_dir = tmp_path / "train"
+    out = run([*launch, str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
+               f"--dataset.root={collected_state}", "--policy.type=scan", "--policy.obs_type=state",
+               "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2", "--steps=2",
+               "--save_freq=2", "--batch_size=2", "--num_workers=0", f"--output_dir={train_dir}"],
+              cwd=tmp_path)  # fmt: skip
+    assert "Effective batch size: 2 x 2 = 4" in out
+    last = train_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    out = run([*launch, str(BIN / "lerobot-train"), f"--config_path={last}", "--resume=true", "--steps=4"],
+              cwd=tmp_path)  # fmt: skip
+    assert "Effective batch size: 2 x 2 = 4" in out
+    assert (train_dir / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
