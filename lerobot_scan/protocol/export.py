@@ -4,10 +4,11 @@ The folder keeps what `from_pretrained` and `lerobot-eval --policy.path=...` rea
 model.safetensors, the processor files) and drops what ties it to the training machine: `train_config.json`
 (dataset paths, output dir) and the training demo dataset in config.json (`demo_root`, `demo_repo_id`:
 demonstrations are given at evaluation, `--policy.demo_root=...`). A model card README.md states the training
-data, command and meta-test result given with ``--card-json``.
+data, command and meta-test result given with ``--card-json``, the measured meta-test from a
+``scan-fewshot-eval`` results.json with ``--results``; ``--push-to-hub ORG/NAME`` uploads the folder.
 
     scan-export outputs/recipe_pp/train/checkpoints/003500/pretrained_model checkpoints/scan_pp_cpu \\
-        --card-json results/recipe_pp/card.json
+        --card-json results/recipe_pp/card.json --results results/recipe_pp/test/results.json
 """
 
 from __future__ import annotations
@@ -19,11 +20,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from lerobot_scan.policies.common import card as card_sections
+
 KEPT = ("config.json", "model.safetensors")
 
 
-def model_card(config: dict[str, Any], card: dict[str, Any]) -> str:
-    """Markdown model card (Hugging Face front matter + what a user needs to run and judge the policy)."""
+def model_card(config: dict[str, Any], card: dict[str, Any], results: dict[str, Any] | None = None) -> str:
+    """Markdown model card (Hugging Face front matter + what a user needs to run and judge the policy).
+    ``results``: a ``scan-fewshot-eval`` results.json, rendered into the meta-test section."""
     lines = [
         "---",
         "library_name: lerobot",
@@ -37,22 +41,19 @@ def model_card(config: dict[str, Any], card: dict[str, Any]) -> str:
         "",
         "## Use",
         "",
-        "```bash",
-        "lerobot-eval --policy.path=<this folder> --policy.device=cpu "
-        "--policy.demo_root=<demo dataset of the target environments> --policy.n_demos=5 \\",
-        f"  --env.type=scan --env.task={card.get('task', 'ScanPickPlace-v0')} --env.split=novel "
-        + ("--env.obs_type=state " if config.get("obs_type") == "state" else "")
-        + "--eval.batch_size=1 --eval.use_async_envs=false",
-        "```",
+        card_sections.usage(config, card.get("task")),
         "",
     ]
-    for title in ("training data", "training command", "meta-test"):
+    for title in ("training data", "training command"):
         if title in card:
             lines += [f"## {title.capitalize()}", "", str(card[title]), ""]
+    if results or "meta-test" in card:
+        measured = card_sections.meta_test(results) + "\n\n" if results else ""
+        lines += ["## Meta-test", "", measured + str(card.get("meta-test", "")), ""]
     return "\n".join(lines)
 
 
-def export(src: Path, dst: Path, card: dict[str, Any]) -> Path:
+def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] | None = None) -> Path:
     if not (src / "config.json").exists() or not (src / "model.safetensors").exists():
         raise ValueError(f"{src} is not a pretrained_model folder (needs config.json and model.safetensors)")
     partial = dst.with_name(dst.name + ".partial")
@@ -64,7 +65,7 @@ def export(src: Path, dst: Path, card: dict[str, Any]) -> Path:
     config = json.loads((partial / "config.json").read_text())
     config["demo_root"] = config["demo_repo_id"] = None
     (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
-    (partial / "README.md").write_text(model_card(config, card))
+    (partial / "README.md").write_text(model_card(config, card, results))
     shutil.rmtree(dst, ignore_errors=True)
     partial.rename(dst)
     return dst
@@ -77,13 +78,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--card-json", type=Path, default=None, help="title, summary, training data, ... for README"
     )
+    p.add_argument(
+        "--results", type=Path, default=None, help="a scan-fewshot-eval results.json for the meta-test"
+    )
+    p.add_argument(
+        "--push-to-hub", metavar="REPO_ID", default=None, help="upload the folder as this model repo"
+    )
     args = p.parse_args(argv)
     card = json.loads(args.card_json.read_text()) if args.card_json else {}
     try:
-        print(f"[scan-export] wrote {export(args.src, args.dst, card)}")
-    except ValueError as e:
+        results = json.loads(args.results.read_text()) if args.results else None
+        dst = export(args.src, args.dst, card, results)
+    except (ValueError, OSError) as e:
         print(f"scan-export: error: {e}", file=sys.stderr)
         return 2
+    print(f"[scan-export] wrote {dst}")
+    if args.push_to_hub:
+        from huggingface_hub import HfApi
+
+        api = HfApi()
+        repo_id = api.create_repo(args.push_to_hub, exist_ok=True).repo_id
+        url = api.upload_folder(repo_id=repo_id, folder_path=dst, commit_message="scan-export")
+        print(f"[scan-export] pushed {dst} to {url}")
     return 0
 
 

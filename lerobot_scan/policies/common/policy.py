@@ -22,6 +22,7 @@ from lerobot.utils.device_utils import resolve_safetensors_device
 from safetensors.torch import load_file
 from torch import Tensor, nn
 
+from . import card
 from .actor import ActorNet, HeadOutput, actor_losses
 from .config import DemoConditionedConfig
 from .demos import DemoBank, assign_demos, stack_demos, subsample_indices
@@ -173,6 +174,18 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         means no task embedding and no demos are read (BC)."""
 
     # LeRobot interface.
+
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """LeRobot's card (written by ``push_to_hub``) plus how to condition the policy on K demos, its
+        training data and its meta-test (not measured at training time; ``scan-export --results`` adds it)."""
+        tags = [*(tags or []), "few-shot-imitation", "gym-scan"]
+        model_card = super().generate_model_card(
+            dataset_repo_id, model_type, license, tags, cfg=cfg, dataset_meta=dataset_meta
+        )
+        episodes = dataset_meta.total_episodes if dataset_meta is not None else None
+        task = card.collection_task(Path(dataset_meta.root)) if dataset_meta is not None else None
+        model_card.text += "\n" + card.sections(vars(self.config), task, dataset_repo_id, episodes, None)
+        return model_card
 
     def get_optim_params(self) -> Iterator[nn.Parameter]:
         return self.parameters()
