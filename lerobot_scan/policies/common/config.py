@@ -67,6 +67,11 @@ class DemoConditionedConfig(PreTrainedConfig):
         positional_encoding: add PE_1D(t) to the action head's input (the paper's choice); False for the
             ablation that keeps the step out of the policy.
         dropout: dropout after the visual heads' dense layer (0.5, supp. Table 2).
+        aux_state_weight: weight of the image track's auxiliary position loss (0 = off, the paper): a linear
+            read-out of [emb^p; emb^crp] regresses the objects' positions of `env_state_key` in training
+            only (`readout.py`); the training dataset must record that feature, evaluation needs none.
+        aux_state_dims: the regressed dimensions' names; None = every position of the training dataset's
+            environment state (resolved at training and saved).
         n_demos: K, the number of demonstrations per task (5 in the paper's main results).
         demo_repo_id: repo id of the demo dataset; None = the training dataset's.
         demo_root: folder of the demo dataset; None = the training dataset's (or the Hub cache of
@@ -121,6 +126,8 @@ class DemoConditionedConfig(PreTrainedConfig):
     positional_encoding: bool = True
     init_log_sigma: float = -2.0
     dropout: float = 0.5
+    aux_state_weight: float = 0.0
+    aux_state_dims: tuple[str, ...] | None = None
 
     # Demonstrations.
     n_demos: int = 5
@@ -181,6 +188,10 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`appearance_noise` must be >= 0. Got {self.appearance_noise}.")
         if self.random_shift < 0:
             raise ValueError(f"`random_shift` must be >= 0 pixels. Got {self.random_shift}.")
+        if self.aux_state_weight < 0:
+            raise ValueError(f"`aux_state_weight` must be >= 0. Got {self.aux_state_weight}.")
+        if self.aux_state_weight > 0 and self.obs_type == "state":
+            raise ValueError("`aux_state_weight` is for the image track: the state track sees the positions.")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"`dropout` must be in [0, 1). Got {self.dropout}.")
         if self.n_obs_steps != 1:

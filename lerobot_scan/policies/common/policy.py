@@ -26,6 +26,7 @@ from . import card
 from .actor import ActorNet, HeadOutput, actor_losses
 from .config import DemoConditionedConfig
 from .demos import DemoBank, assign_demos, stack_demos, subsample_indices
+from .readout import make_state_readout
 from .state import StateEncoder
 from .visual import VisualHead, random_shift
 
@@ -77,6 +78,7 @@ class PlayoutStates:
             ``gripper_change_weight`` where the gripper command differs from the window's previous state's.
         out_inv: the inverse model's prediction for each state's (t, t+1) pair.
         tasks, episodes: (N) task and own episode of each state (None when demos come from another dataset).
+        aux_loss: the auxiliary position loss of the batch (None when ``aux_state_weight`` is 0).
     """
 
     emb_p: Tensor
@@ -90,6 +92,7 @@ class PlayoutStates:
     out_inv: HeadOutput
     tasks: list[str]
     episodes: list[int | None]
+    aux_loss: Tensor | None = None
 
 
 class DemoConditionedPolicy(PreTrainedPolicy):
@@ -146,6 +149,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                         image_size=config.image_size)  # fmt: skip
             self.visual_rgbd = VisualHead(use_depth=config.depth_key is not None, **head)
             self.visual_crop = VisualHead(use_depth=False, **head)
+        self.state_readout = make_state_readout(config, dataset_meta, kwargs.get("dataset_stats"))
         self.demo_module = self.make_demo_module()
         task_dim = self.demo_module.task_dim if self.demo_module is not None else 0
         self._uses_demos = task_dim > 0
@@ -209,7 +213,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             emb_task, _ = self._task_embedding_for_training(s.emb_p, s.tasks, s.episodes)
         out_act = self.actor.act(s.emb_p, s.emb_crp, s.state, emb_task, s.step)
         cfg = self.config
-        return actor_losses(
+        loss, terms = actor_losses(
             out_act,
             s.out_inv,
             s.action,
@@ -219,6 +223,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             cfg.lambda_g,
             s.gripper_weight,
         )
+        return self._with_aux_loss(loss, terms, s), terms
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
@@ -310,6 +315,13 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         elif self.config.fps != meta.fps:
             raise ValueError(f"`fps` is {self.config.fps} but the training dataset runs at {meta.fps}.")
 
+    def _with_aux_loss(self, loss: Tensor, terms: dict[str, float], s: PlayoutStates) -> Tensor:
+        """Add the weighted auxiliary position loss (if any) to a training loss and its logged terms."""
+        if s.aux_loss is None:
+            return loss
+        terms["l_aux_state"] = s.aux_loss.item()
+        return loss + self.config.aux_state_weight * s.aux_loss
+
     def _step_from_timestamp(self, timestamp: Tensor) -> Tensor:
         if self.config.fps is None:
             raise ValueError("`fps` is unknown: set --policy.fps to the dataset's frame rate.")
@@ -352,6 +364,13 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         first = self._step_from_timestamp(batch["timestamp"])
         step = first[:, None] + torch.arange(w, device=first.device)
         episodes = batch["episode_index"].tolist() if self._exclude_own_episode else [None] * b
+        aux_loss = None
+        if self.state_readout is not None and self.training:
+            aux_loss = self.state_readout.loss(
+                torch.cat([emb_p[:, :w], emb_crp[:, :w]], dim=-1).flatten(0, 1),
+                batch[self.config.env_state_key][:, :w].flatten(0, 1),
+                act_mask.flatten().float(),
+            )
         return PlayoutStates(
             emb_p=emb_p[:, :w].flatten(0, 1),
             emb_crp=emb_crp[:, :w].flatten(0, 1),
@@ -364,6 +383,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             out_inv=out_inv,
             tasks=[task for task in batch["task"] for _ in range(w)],
             episodes=[ep for ep in episodes for _ in range(w)],
+            aux_loss=aux_loss,
         )
 
     def embed_demo_frames(self, frames: Tensor) -> Tensor:
