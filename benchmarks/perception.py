@@ -106,7 +106,7 @@ def probe_frozen(
 def probe_fresh(args, data: dict, camera: str, train: np.ndarray, test: np.ndarray) -> np.ndarray:
     trunk, size, _ = PRESETS[args.preset]
     head = VisualHead(args.trunk or trunk, camera == "front" and DEPTH in data, 128, args.dropout,
-                      args.image_size or size)  # fmt: skip
+                      args.image_size or size, args.pooling)  # fmt: skip
     readout = nn.Linear(128, data["labels"].shape[1])
     labels = torch.from_numpy(data["labels"])
     loc, scale = labels[train].mean(0), labels[train].std(0) + 1e-6
@@ -145,6 +145,7 @@ def main() -> None:
     parser.add_argument("--trunk", default=None)
     parser.add_argument("--image-size", type=int, default=None)
     parser.add_argument("--dropout", type=float, default=0.5)
+    parser.add_argument("--pooling", choices=["mean", "keypoints"], default="mean")
     parser.add_argument("--random-shift", type=int, default=0)
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--batch-size", type=int, default=64)
@@ -185,7 +186,8 @@ def main() -> None:
         results[camera] = {**errors_cm(pred, labels, resting), "seconds": time.perf_counter() - start}
 
     trunk, size, _ = PRESETS[args.preset]
-    heads = f"{args.trunk or trunk}, {args.image_size or size} px, dropout {args.dropout}"
+    size = args.image_size or size
+    heads = f"{args.trunk or trunk}, {size} px, {args.pooling} pooling, dropout {args.dropout}"
     mode = f"frozen encoders of {args.policy_path}" if policy else f"fresh {heads}, {args.steps} steps"
     n_train, n_test = len(np.unique(data["episode"][train])), len(np.unique(data["episode"][test]))
     print(f"{args.repo_id}: {n_train} training / {n_test} held-out episodes, {len(test)} frames; {mode}")

@@ -155,3 +155,19 @@ def test_assign_demos_never_uses_the_own_episode():
     assert sorted(unique) == [1, 2, 4, 7, 9]
     _, index, mask = assign_demos({"a": [4, 1]}, ["a", "a"], [None, None], k=2)
     assert mask.all() and index.tolist() == [[0, 1], [0, 1]]
+
+
+def test_keypoint_pooling_finds_the_peak_and_keeps_mean_checkpoints():
+    from lerobot_scan.policies.common.visual import SpatialSoftmax
+
+    x = torch.full((1, 2, 5, 5), -50.0)
+    x[0, 0, 4, 0] = 50.0  # bottom left
+    x[0, 1, 0, 4] = 50.0  # top right
+    assert torch.allclose(SpatialSoftmax()(x), torch.tensor([[-1.0, 1.0, 1.0, -1.0]]), atol=1e-4)
+    keypoints = VisualHead(
+        "small", use_depth=False, embed_dim=16, dropout=0.0, image_size=32, pooling="keypoints"
+    )
+    assert keypoints(torch.rand(2, 3, 32, 32)).shape == (2, 16)
+    # The paper's mean pooling adds no parameters: checkpoints written before the option still load.
+    mean = VisualHead("small", use_depth=False, embed_dim=16, dropout=0.0, image_size=32)
+    assert not any("keypoints" in name for name in mean.state_dict())

@@ -67,6 +67,8 @@ class DemoConditionedConfig(PreTrainedConfig):
         positional_encoding: add PE_1D(t) to the action head's input (the paper's choice); False for the
             ablation that keeps the step out of the policy.
         dropout: dropout after the visual heads' dense layer (0.5, supp. Table 2).
+        pooling: how the visual trunks pool their final feature map: "mean" (global average, the paper) or
+            "keypoints" (spatial softmax, Levine et al. 2016: the expected image position of each channel).
         aux_state_weight: weight of the image track's auxiliary position loss (0 = off, the paper): a linear
             read-out of [emb^p; emb^crp] regresses the objects' positions of `env_state_key` in training
             only (`readout.py`); the training dataset must record that feature, evaluation needs none.
@@ -126,6 +128,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     positional_encoding: bool = True
     init_log_sigma: float = -2.0
     dropout: float = 0.5
+    pooling: str = "mean"
     aux_state_weight: float = 0.0
     aux_state_dims: tuple[str, ...] | None = None
 
@@ -188,6 +191,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`appearance_noise` must be >= 0. Got {self.appearance_noise}.")
         if self.random_shift < 0:
             raise ValueError(f"`random_shift` must be >= 0 pixels. Got {self.random_shift}.")
+        if self.pooling not in ("mean", "keypoints"):
+            raise ValueError(f"`pooling` must be 'mean' or 'keypoints'. Got {self.pooling!r}.")
         if self.aux_state_weight < 0:
             raise ValueError(f"`aux_state_weight` must be >= 0. Got {self.aux_state_weight}.")
         if self.aux_state_weight > 0 and self.obs_type == "state":

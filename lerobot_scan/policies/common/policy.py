@@ -146,7 +146,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                 self.visual_rgbd.set_noisy_dims(names, config.appearance_suffixes)
         else:
             head = dict(trunk=config.trunk, embed_dim=config.embed_dim, dropout=config.dropout,
-                        image_size=config.image_size)  # fmt: skip
+                        image_size=config.image_size, pooling=config.pooling)  # fmt: skip
             self.visual_rgbd = VisualHead(use_depth=config.depth_key is not None, **head)
             self.visual_crop = VisualHead(use_depth=False, **head)
         self.state_readout = make_state_readout(config, dataset_meta, kwargs.get("dataset_stats"))

@@ -21,6 +21,29 @@ import torchvision
 from torch import Tensor, nn
 
 TRUNKS = ("small", "sa_resnet18")
+POOLINGS = ("mean", "keypoints")
+
+
+class SpatialSoftmax(nn.Module):
+    """Keypoint pooling (Levine et al. 2016; robomimic, Diffusion Policy): for each channel, the expected
+    (x, y) image position under the softmax of its feature map, with a learnable temperature. It keeps where
+    things are, which the global mean throws away. (B, C, H, W) -> (B, 2C), coordinates in [-1, 1]."""
+
+    def __init__(self):
+        super().__init__()
+        self.log_temperature = nn.Parameter(torch.zeros(1))
+
+    def forward(self, x: Tensor) -> Tensor:
+        b, c, h, w = x.shape
+        attn = F.softmax(x.flatten(2) / self.log_temperature.exp(), dim=-1).view(b, c, h, w)
+        xs = torch.linspace(-1, 1, w, device=x.device, dtype=x.dtype)
+        ys = torch.linspace(-1, 1, h, device=x.device, dtype=x.dtype)
+        return torch.cat([(attn.sum(2) * xs).sum(-1), (attn.sum(3) * ys).sum(-1)], dim=-1)
+
+
+def pool(x: Tensor, keypoints: SpatialSoftmax | None) -> Tensor:
+    """The trunks' output: the global mean of the final map (the paper), or its keypoints."""
+    return x.mean(dim=(2, 3)) if keypoints is None else keypoints(x)
 
 
 class ChannelSelfAttention2d(nn.Module):
@@ -54,13 +77,14 @@ class SAResNet18(nn.Module):
 
     Args:
         in_channels: 3 for RGB, 1 for depth.
-    Output: (B, 512) after global average pooling.
+        pooling: "mean" (global average pooling, the paper) or "keypoints" (:class:`SpatialSoftmax`).
+    Output: (B, 512) after global average pooling, (B, 1024) keypoints.
     """
 
-    out_dim = 512
-
-    def __init__(self, in_channels: int):
+    def __init__(self, in_channels: int, pooling: str = "mean"):
         super().__init__()
+        self.keypoints = SpatialSoftmax() if pooling == "keypoints" else None
+        self.out_dim = 512 * (2 if self.keypoints is not None else 1)
         resnet = torchvision.models.resnet18(weights=None)
         if in_channels != 3:
             resnet.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
@@ -70,9 +94,8 @@ class SAResNet18(nn.Module):
         self.tail_attention = ChannelSelfAttention2d(512)
 
     def forward(self, x: Tensor) -> Tensor:
-        """x: (B, in_channels, H, W) -> (B, 512)."""
-        x = self.tail_attention(self.layers(self.head_attention(self.stem(x))))
-        return x.mean(dim=(2, 3))
+        """x: (B, in_channels, H, W) -> (B, out_dim)."""
+        return pool(self.tail_attention(self.layers(self.head_attention(self.stem(x)))), self.keypoints)
 
 
 class SmallSATrunk(nn.Module):
@@ -84,34 +107,39 @@ class SmallSATrunk(nn.Module):
     Args:
         in_channels: 3 for RGB, 1 for depth.
         width: channels of the first convolution; later ones are 2x, 4x, 4x.
-    Output: (B, 4 * width).
+        pooling: "mean" (the paper's global average) or "keypoints" (:class:`SpatialSoftmax`; the last
+            convolution then keeps the H/8 map instead of halving it, so keypoints have 4x the positions).
+    Output: (B, 4 * width) mean-pooled, (B, 8 * width) keypoints.
     """
 
-    def __init__(self, in_channels: int, width: int = 16):
+    def __init__(self, in_channels: int, width: int = 16, pooling: str = "mean"):
         super().__init__()
         act = nn.LeakyReLU(0.2)
+        self.keypoints = SpatialSoftmax() if pooling == "keypoints" else None
+        last_stride = 1 if self.keypoints is not None else 2
         self.stem = nn.Sequential(
             nn.Conv2d(in_channels, width, 5, stride=2, padding=2), act,
             nn.Conv2d(width, 2 * width, 3, stride=2, padding=1), act,
             nn.Conv2d(2 * width, 4 * width, 3, stride=2, padding=1), act,
         )  # fmt: skip
         self.head_attention = ChannelSelfAttention2d(4 * width)
-        self.layers = nn.Sequential(nn.Conv2d(4 * width, 4 * width, 3, stride=2, padding=1), act)
+        self.layers = nn.Sequential(nn.Conv2d(4 * width, 4 * width, 3, stride=last_stride, padding=1), act)
         self.tail_attention = ChannelSelfAttention2d(4 * width)
-        self.out_dim = 4 * width
+        self.out_dim = 4 * width * (2 if self.keypoints is not None else 1)
 
     def forward(self, x: Tensor) -> Tensor:
-        """x: (B, in_channels, H, W) -> (B, 4 * width)."""
-        x = self.tail_attention(self.layers(self.head_attention(self.stem(x))))
-        return x.mean(dim=(2, 3))
+        """x: (B, in_channels, H, W) -> (B, out_dim)."""
+        return pool(self.tail_attention(self.layers(self.head_attention(self.stem(x)))), self.keypoints)
 
 
-def make_trunk(name: str, in_channels: int) -> SAResNet18 | SmallSATrunk:
-    """Build the trunk named by the preset ("small" or "sa_resnet18")."""
+def make_trunk(name: str, in_channels: int, pooling: str = "mean") -> SAResNet18 | SmallSATrunk:
+    """Build the trunk named by the preset ("small" or "sa_resnet18") with its pooling."""
+    if pooling not in POOLINGS:
+        raise ValueError(f"Unknown pooling {pooling!r}; available: {', '.join(POOLINGS)}.")
     if name == "sa_resnet18":
-        return SAResNet18(in_channels)
+        return SAResNet18(in_channels, pooling=pooling)
     if name == "small":
-        return SmallSATrunk(in_channels)
+        return SmallSATrunk(in_channels, pooling=pooling)
     raise ValueError(f"Unknown trunk {name!r}; available: {', '.join(TRUNKS)}.")
 
 
@@ -125,13 +153,22 @@ class VisualHead(nn.Module):
         embed_dim: output size (128 in the paper, Table 2).
         dropout: dropout rate (0.5 in the paper).
         image_size: frames are resized to (image_size, image_size) if they differ.
+        pooling: the trunks' pooling, "mean" (the paper) or "keypoints".
     """
 
-    def __init__(self, trunk: str, use_depth: bool, embed_dim: int, dropout: float, image_size: int):
+    def __init__(
+        self,
+        trunk: str,
+        use_depth: bool,
+        embed_dim: int,
+        dropout: float,
+        image_size: int,
+        pooling: str = "mean",
+    ):
         super().__init__()
         self.image_size = image_size
-        self.rgb_trunk = make_trunk(trunk, 3)
-        self.depth_trunk = make_trunk(trunk, 1) if use_depth else None
+        self.rgb_trunk = make_trunk(trunk, 3, pooling)
+        self.depth_trunk = make_trunk(trunk, 1, pooling) if use_depth else None
         feat_dim = self.rgb_trunk.out_dim + (self.depth_trunk.out_dim if use_depth else 0)
         self.proj = nn.Sequential(nn.Linear(feat_dim, embed_dim), nn.LeakyReLU(0.2), nn.Dropout(dropout))
 
