@@ -5,7 +5,9 @@
 # scan-fewshot-eval reuses finished pieces. Run it whole, or one step:
 #   bash examples/recipe_state.sh [collect|train|test|all]
 # Knobs: TASK=pp|ppp, TYPES="scan bc ..." (policy types), STEPS, OUT, DATA; for test: TRIALS (per novel
-# env, paper: 20), SHOTS ("5 1"), EXPERTS ("ur5e panda"), SWAP (1 = run the swapped-demos control), WORKERS.
+# env, paper: 20), SHOTS ("5 1"), EXPERTS ("ur5e panda"), SWAP (1 = run the swapped-demos control), WORKERS;
+# DEMOS=ur5e|panda: the training demos' arm (ur5e: different expert, the default; panda: same expert, then
+# put OUT elsewhere, e.g. OUT=outputs/state_track/pp_same EXPERTS=panda).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
@@ -16,11 +18,12 @@ OUT=${OUT:-outputs/state_track/$TASK}
 STEPS=${STEPS:-6000}
 TRIALS=${TRIALS:-20}
 SHOTS=${SHOTS:-"5 1"}
-EXPERTS=${EXPERTS:-"ur5e panda"}
+EXPERTS=${EXPERTS-"ur5e panda"}  # EXPERTS="" runs no K-shot test (e.g. only the swap control)
 SWAP=${SWAP:-1}
 WORKERS=${WORKERS:-2}
 EXTRA=${EXTRA:-}  # extra lerobot-train flags, e.g. "--policy.appearance_noise=0"
 TYPES=${TYPES:-"scan bc taskemb tanet metabc"}
+DEMOS=${DEMOS:-ur5e}
 GYM_ID=$([ "$TASK" = ppp ] && echo ScanPickPlacePush-v0 || echo ScanPickPlace-v0)
 COLLECT="$BIN/gym-scan-collect --task $TASK --obs-type state --env-indices all --workers 2"
 
@@ -28,9 +31,12 @@ collect() {
   # Panda playouts of all 110 base envs, noise-injected (DART: execute expert + N(0, 1 cm), 1 % gripper flip).
   $COLLECT --split base --robot panda --episodes-per-env 16 --seed 0 --action-noise 0.01 --gripper-flip 0.01 \
     --root $DATA/${TASK}_base_panda_dart --repo-id local/scan_${TASK}_base_panda_dart_state
-  # Clean demos: UR5e of the base envs (training demos, different expert), UR5e and Panda of the novel envs.
+  # Clean demos: UR5e and Panda of the base envs (training demos: different and same expert), UR5e and Panda
+  # of the novel envs.
   $COLLECT --split base --robot ur5e --episodes-per-env 6 --seed 0 \
     --root $DATA/${TASK}_base_ur5e --repo-id local/scan_${TASK}_base_ur5e_state
+  $COLLECT --split base --robot panda --episodes-per-env 6 --seed 0 \
+    --root $DATA/${TASK}_base_panda --repo-id local/scan_${TASK}_base_panda_state
   $COLLECT --split novel --robot ur5e --episodes-per-env 6 --seed 100 \
     --root $DATA/${TASK}_novel_ur5e --repo-id local/scan_${TASK}_novel_ur5e_state
   $COLLECT --split novel --robot panda --episodes-per-env 6 --seed 100 \
@@ -38,8 +44,8 @@ collect() {
 }
 
 policy_args() {
-  # metabc: DAML (learned inner loss) with different-expert demos, as in the paper.
-  case "$1" in metabc) echo "--policy.algorithm=daml" ;; *) echo "" ;; esac
+  # metabc: DAML (learned inner loss) with different-expert demos, MAML with same-expert ones, as in the paper.
+  case "$1/$DEMOS" in metabc/ur5e) echo "--policy.algorithm=daml" ;; metabc/*) echo "--policy.algorithm=maml" ;; *) echo "" ;; esac
 }
 
 train() {
@@ -53,7 +59,7 @@ train() {
       # shellcheck disable=SC2046
       $BIN/lerobot-train --policy.type=$type --policy.obs_type=state --policy.device=cpu \
         --policy.push_to_hub=false $(policy_args "$type") $EXTRA \
-        --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e_state \
+        --policy.demo_root=$DATA/${TASK}_base_$DEMOS --policy.demo_repo_id=local/scan_${TASK}_base_${DEMOS}_state \
         --dataset.repo_id=local/scan_${TASK}_base_panda_dart_state --dataset.root=$DATA/${TASK}_base_panda_dart \
         --batch_size=8 --num_workers=0 --steps="$STEPS" --save_freq=1000 --log_freq=100 --seed=1 \
         --output_dir="$run"
