@@ -150,6 +150,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--cameras", nargs="+", choices=sorted(CAMERAS), default=sorted(CAMERAS))
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--json", type=Path, default=None, help="also write the errors here")
     args = parser.parse_args()
@@ -174,7 +175,7 @@ def main() -> None:
 
         kind = json.loads((args.policy_path / "config.json").read_text())["type"]
         policy = get_policy_class(kind).from_pretrained(args.policy_path)
-    for camera in CAMERAS:
+    for camera in args.cameras:
         if CAMERAS[camera] not in data:
             continue
         start = time.perf_counter()

@@ -5,7 +5,8 @@ Reads ``<results-dir>/<task>/test_<type>_<expert>[_swapped]/results.json`` (the 
 ``panda`` = same expert (trained and tested with Panda demos), ``ur5e2panda`` = trained with UR5e demos and
 tested with Panda demos, not a setting of the paper) and writes ``table1.md`` and ``table1.json`` into
 ``<results-dir>``: success mean ± std over environments for K = 1 and 5, the swapped-demos control and the
-success by target slot. Missing runs are left blank, so the table can be built while evaluations are still running.
+success by target slot. Missing runs are left blank, so the table can be built while evaluations are still
+running.
 
     scan-table results/state_track
 """
