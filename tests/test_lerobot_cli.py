@@ -164,6 +164,15 @@ def test_state_track_trains_and_evaluates_every_type(policy_type, collected_stat
     assert "--env.obs_type=state" in out
     results = json.loads((out_dir / "results.json").read_text())
     assert results["shots"]["2"]["n_envs"] == 2 and results["swapped_demos"]
+    if type_name in ("scan", "tanet"):  # the two that attend: SCAN per demo, TANet over the fused demos
+        vis = tmp_path / "vis"
+        run([str(BIN / "scan-visualize"), f"--policy-path={ckpt}", f"--demo-root={collected_state}",
+             "--n-demos=2", "--env-index=0", "--max-episode-steps=4", f"--output-dir={vis}"],
+            cwd=tmp_path)  # fmt: skip
+        record = json.loads((vis / "attention.json").read_text())
+        assert record["policy_type"] == type_name and (vis / "attention.png").is_file()
+        assert len(record["demos"]) == (2 if type_name == "scan" else 1)
+        assert (vis / "tsne.png").is_file() == (type_name == "scan")
 
 
 def test_accelerate_two_processes_train_and_resume(collected_state, tmp_path):

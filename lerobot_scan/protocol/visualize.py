@@ -9,6 +9,10 @@ the stage conscious attention over each demo's frames and the K contexts. Writes
   playout step and demo frame as colour bars, as in the paper;
 - `tsne.png`: t-SNE of the contexts, plotted against time (x, y, t), one marker per demo;
 - `rollout.mp4`: the playout; `attention.json`: the raw attention, stages and outcome.
+
+A TANet policy works too (the paper's Figure "Attention in extremely length-biased case" compares the two):
+its global attention runs over one sequence fused across the demos at each absolute timestamp, so it gives
+one map and no per-demo contexts (no t-SNE).
 """
 
 from __future__ import annotations
@@ -83,7 +87,8 @@ def record_playout(
     def on_action(p) -> None:
         extras = next(iter(p.last_extras.values()), {})
         if "attention" in extras:
-            steps.append({k: extras[k][0].detach().cpu().numpy() for k in ("attention", "contexts")})
+            keys = [k for k in ("attention", "contexts") if k in extras]
+            steps.append({k: extras[k][0].detach().cpu().numpy() for k in keys})
 
     with torch.no_grad():
         data = rollout(
@@ -100,7 +105,7 @@ def record_playout(
     task_description = env.call("task_description")[0]
     env.close()
     if not steps:
-        raise ValueError(f"The {cfg.type!r} policy exposes no attention; scan-visualize needs SCAN.")
+        raise ValueError(f"The {cfg.type!r} policy exposes no attention; scan-visualize needs SCAN or TANet.")
 
     done = data["done"][0].numpy()
     length = int(np.argmax(done)) + 1 if done.any() else len(done)
@@ -116,7 +121,18 @@ def record_playout(
         rel = subsample_indices(end - start, cfg.max_demo_frames, getattr(cfg, "demo_stride", None))
         stage = bank.dataset.hf_dataset.select_columns(["stage"])[(start + rel).tolist()]["stage"]
         demos.append({"episode": int(ep), "frame_index": rel.tolist(), "stage": [int(s) for s in stage]})
+    attention = [s["attention"] for s in steps[:length]]
+    if attention[0].ndim == 1:
+        # TANet attends over one sequence fused across the demos at each absolute timestamp: one map, whose
+        # columns are the timestamps, with the stage bar of the first demo.
+        stride = getattr(cfg, "demo_stride", None) or 1
+        n = attention[0].shape[0]
+        first = demos[0]["stage"]
+        demos = [{"episode": "fused", "frame_index": [j * stride for j in range(n)],
+                  "stage": [first[min(j, len(first) - 1)] for j in range(n)]}]  # fmt: skip
+        attention = [a[None] for a in attention]
     return {
+        "policy_type": cfg.type,
         "task": task,
         "task_description": task_description,
         "env_index": env_index,
@@ -125,8 +141,8 @@ def record_playout(
         "length": length,
         "playout_stage": playout_stages.tolist(),
         "demos": demos,
-        "attention": [s["attention"].tolist() for s in steps[:length]],
-        "contexts": np.stack([s["contexts"] for s in steps[:length]]),
+        "attention": [a.tolist() for a in attention],
+        "contexts": np.stack([s["contexts"] for s in steps[:length]]) if "contexts" in steps[0] else None,
         "frames": frames[: length + 1],
     }
 
@@ -141,7 +157,7 @@ def plot_attention(rec: dict[str, Any], path: Path) -> None:
 
     stage_cmap = ListedColormap(STAGE_COLOURS)
     k = len(rec["demos"])
-    fig, axes = plt.subplots(1, k, figsize=(2.6 * k, 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, k, figsize=(max(2.6 * k, 5.0), 4.2), squeeze=False)
     attention = np.array(rec["attention"])  # (T, K, L)
     for i, (ax, demo) in enumerate(zip(axes[0], rec["demos"], strict=True)):
         n = len(demo["frame_index"])
@@ -158,11 +174,16 @@ def plot_attention(rec: dict[str, Any], path: Path) -> None:
         ax.set_xticks(
             range(0, n, max(1, n // 5)), [demo["frame_index"][j] for j in range(0, n, max(1, n // 5))]
         )
-        ax.set_xlabel(f"demo {i} (episode {demo['episode']}) frame")
+        ax.set_xlabel(
+            "fused demos, timestamp"
+            if demo["episode"] == "fused"
+            else f"demo {i} (episode {demo['episode']}) frame"
+        )
         if i == 0:
             ax.set_ylabel("playout step")
     outcome = "success" if rec["success"] else "failure"
-    title = f"SCAN attention · {rec['task']} env {rec['env_index']} · {outcome} in {rec['length']} steps"
+    name = {"scan": "SCAN", "tanet": "TANet"}.get(rec.get("policy_type", "scan"), rec.get("policy_type"))
+    title = f"{name} attention · {rec['task']} env {rec['env_index']} · {outcome} in {rec['length']} steps"
     legend = "colour bars: stages completed (grey 0, red 1, blue 2, green 3)"
     fig.suptitle(f"{title}\n{legend}", fontsize=8)
     fig.tight_layout()
@@ -219,12 +240,14 @@ def main(argv: list[str] | None = None) -> int:
     out = args.output_dir
     out.mkdir(parents=True, exist_ok=True)
     plot_attention(rec, out / "attention.png")
-    plot_tsne(rec, out / "tsne.png", seed=args.seed)
+    if rec["contexts"] is not None:  # TANet has no per-demo contexts
+        plot_tsne(rec, out / "tsne.png", seed=args.seed)
     write_mp4(out / "rollout.mp4", rec["frames"], fps=10)
     payload = {k: v for k, v in rec.items() if k not in ("frames", "contexts")}
     write_json_atomic(out / "attention.json", payload)
     print(f"[scan-visualize] {'success' if rec['success'] else 'failure'} in {rec['length']} steps; wrote "
-          f"{out}/attention.png, tsne.png, rollout.mp4, attention.json")  # fmt: skip
+          f"{out}/attention.png, {'tsne.png, ' if rec['contexts'] is not None else ''}rollout.mp4, "
+          "attention.json")  # fmt: skip
     return 0
 
 
