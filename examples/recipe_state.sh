@@ -54,7 +54,7 @@ train() {
     local run=$OUT/train_$type last=$OUT/train_$type/checkpoints/last/pretrained_model/train_config.json
     if [ -f "$run/checkpoints/$(printf %06d "$STEPS")/pretrained_model/config.json" ]; then continue; fi
     if [ -f "$last" ]; then
-      $BIN/lerobot-train --config_path="$last" --resume=true
+      $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"  # STEPS may extend a finished run
     else
       # shellcheck disable=SC2046
       $BIN/lerobot-train --policy.type=$type --policy.obs_type=state --policy.device=cpu \
