@@ -175,14 +175,18 @@ def test_state_track_trains_and_evaluates_every_type(policy_type, collected_stat
         assert (vis / "tsne.png").is_file() == (type_name == "scan")
 
 
-def test_accelerate_two_processes_train_and_resume(collected_state, tmp_path):
+# meta-BC: a second-order inner loop under DDP.
+@pytest.mark.parametrize("policy_type", ["scan", "metabc-daml"])
+def test_accelerate_two_processes_train_and_resume(policy_type, collected_state, tmp_path):
     """LeRobot's multi-process path on CPU: `accelerate launch --multi_gpu` (torchrun, gloo) runs 2 ranks,
     each with its own demo stream; the checkpoint resumes under the same launcher."""
+    type_name, _, algorithm = policy_type.partition("-")
     launch = [str(BIN / "accelerate"), "launch", "--multi_gpu", "--num_processes=2", "--num_machines=1",
               "--mixed_precision=no", "--dynamo_backend=no", "--main_process_port=0"]  # fmt: skip
     train_dir = tmp_path / "train"
     out = run([*launch, str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
-               f"--dataset.root={collected_state}", "--policy.type=scan", "--policy.obs_type=state",
+               f"--dataset.root={collected_state}", f"--policy.type={type_name}", "--policy.obs_type=state",
+               *([f"--policy.algorithm={algorithm}"] if algorithm else []),
                "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2", "--steps=2",
                "--save_freq=2", "--batch_size=2", "--num_workers=0", f"--output_dir={train_dir}"],
               cwd=tmp_path)  # fmt: skip
