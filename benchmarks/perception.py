@@ -103,10 +103,15 @@ def probe_frozen(
     return embed(head, data, camera, test) @ w + b
 
 
-def probe_fresh(args, data: dict, camera: str, train: np.ndarray, test: np.ndarray) -> np.ndarray:
+def head_spec(args) -> tuple[str, int]:
+    """The fresh heads' trunk and image size: the flags, else the preset's."""
     trunk, size, _ = PRESETS[args.preset]
-    head = VisualHead(args.trunk or trunk, camera == "front" and DEPTH in data, 128, args.dropout,
-                      args.image_size or size, args.pooling)  # fmt: skip
+    return args.trunk or trunk, args.image_size or size
+
+
+def probe_fresh(args, data: dict, camera: str, train: np.ndarray, test: np.ndarray) -> np.ndarray:
+    trunk, size = head_spec(args)
+    head = VisualHead(trunk, camera == "front" and DEPTH in data, 128, args.dropout, size, args.pooling)
     readout = nn.Linear(128, data["labels"].shape[1])
     labels = torch.from_numpy(data["labels"])
     loc, scale = labels[train].mean(0), labels[train].std(0) + 1e-6
@@ -186,9 +191,8 @@ def main() -> None:
             pred = probe_fresh(args, data, camera, train, test)
         results[camera] = {**errors_cm(pred, labels, resting), "seconds": time.perf_counter() - start}
 
-    trunk, size, _ = PRESETS[args.preset]
-    size = args.image_size or size
-    heads = f"{args.trunk or trunk}, {size} px, {args.pooling} pooling, dropout {args.dropout}"
+    trunk, size = head_spec(args)
+    heads = f"{trunk}, {size} px, {args.pooling} pooling, dropout {args.dropout}"
     mode = f"frozen encoders of {args.policy_path}" if policy else f"fresh {heads}, {args.steps} steps"
     n_train, n_test = len(np.unique(data["episode"][train])), len(np.unique(data["episode"][test]))
     print(f"{args.repo_id}: {n_train} training / {n_test} held-out episodes, {len(test)} frames; {mode}")

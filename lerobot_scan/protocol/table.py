@@ -59,9 +59,10 @@ def collect_rows(root: Path) -> list[dict[str, Any]]:
                 for shots in ("1", "5"):
                     if shots in results.get("shots", {}):
                         row["cells"][f"{task}_k{shots}"] = _summary_cell(results["shots"][shots], run)
-                swapped = _load(run.with_name(run.name + "_swapped") / "results.json") or {}
+                swapped_run = run.with_name(run.name + "_swapped")
+                swapped = _load(swapped_run / "results.json") or {}
                 if "5" in swapped.get("shots", {}):
-                    row["cells"][f"{task}_k5_swapped"] = _summary_cell(swapped["shots"]["5"], run)
+                    row["cells"][f"{task}_k5_swapped"] = _summary_cell(swapped["shots"]["5"], swapped_run)
             row["paper"] = PAPER.get((setting, method))
             if row["cells"]:
                 rows.append(row)

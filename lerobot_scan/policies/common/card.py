@@ -4,24 +4,22 @@ by ``lerobot-train --policy.push_to_hub=true``) and by ``scan-export`` (the hub-
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from lerobot.utils.constants import OBS_ENV_STATE
 
 from gym_scan import ENV_IDS
-from gym_scan.dataset import SUMMARY_FILE
+from gym_scan.dataset import SUMMARY_FILE, read_collection_summary
 
 DEFAULT_TASK = "ScanPickPlace-v0"
 
 
 def collection_task(root: Path) -> str | None:
     """The env id a ``gym-scan-collect`` dataset was collected in (None for other datasets)."""
-    summary = root / SUMMARY_FILE
-    if not summary.is_file():
+    if not (root / SUMMARY_FILE).is_file():
         return None
-    task = json.loads(summary.read_text()).get("args", {}).get("task")
+    task = read_collection_summary(root).get("args", {}).get("task")
     return next((env_id for env_id, name in ENV_IDS.items() if name == task), None)
 
 

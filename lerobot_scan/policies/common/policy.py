@@ -78,7 +78,6 @@ class PlayoutStates:
             ``gripper_change_weight`` where the gripper command differs from the window's previous state's.
         out_inv: the inverse model's prediction for each state's (t, t+1) pair.
         tasks, episodes: (N) task and own episode of each state (None when demos come from another dataset).
-        aux_loss: the auxiliary position loss of the batch (None when ``aux_state_weight`` is 0).
     """
 
     emb_p: Tensor
@@ -92,7 +91,6 @@ class PlayoutStates:
     out_inv: HeadOutput
     tasks: list[str]
     episodes: list[int | None]
-    aux_loss: Tensor | None = None
 
 
 class DemoConditionedPolicy(PreTrainedPolicy):
@@ -223,7 +221,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             cfg.lambda_g,
             s.gripper_weight,
         )
-        return self._with_aux_loss(loss, terms, s), terms
+        return self._with_aux_loss(loss, terms, s, batch), terms
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
@@ -315,12 +313,20 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         elif self.config.fps != meta.fps:
             raise ValueError(f"`fps` is {self.config.fps} but the training dataset runs at {meta.fps}.")
 
-    def _with_aux_loss(self, loss: Tensor, terms: dict[str, float], s: PlayoutStates) -> Tensor:
+    def _with_aux_loss(
+        self, loss: Tensor, terms: dict[str, float], s: PlayoutStates, batch: dict[str, Any]
+    ) -> Tensor:
         """Add the weighted auxiliary position loss (if any) to a training loss and its logged terms."""
-        if s.aux_loss is None:
+        if self.state_readout is None:
             return loss
-        terms["l_aux_state"] = s.aux_loss.item()
-        return loss + self.config.aux_state_weight * s.aux_loss
+        w = self.config.train_window
+        aux = self.state_readout.loss(
+            torch.cat([s.emb_p, s.emb_crp], dim=-1),
+            batch[self.config.env_state_key][:, :w].flatten(0, 1),
+            s.act_mask.float(),
+        )
+        terms["l_aux_state"] = aux.item()
+        return loss + self.config.aux_state_weight * aux
 
     def _step_from_timestamp(self, timestamp: Tensor) -> Tensor:
         if self.config.fps is None:
@@ -364,13 +370,6 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         first = self._step_from_timestamp(batch["timestamp"])
         step = first[:, None] + torch.arange(w, device=first.device)
         episodes = batch["episode_index"].tolist() if self._exclude_own_episode else [None] * b
-        aux_loss = None
-        if self.state_readout is not None and self.training:
-            aux_loss = self.state_readout.loss(
-                torch.cat([emb_p[:, :w], emb_crp[:, :w]], dim=-1).flatten(0, 1),
-                batch[self.config.env_state_key][:, :w].flatten(0, 1),
-                act_mask.flatten().float(),
-            )
         return PlayoutStates(
             emb_p=emb_p[:, :w].flatten(0, 1),
             emb_crp=emb_crp[:, :w].flatten(0, 1),
@@ -383,7 +382,6 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             out_inv=out_inv,
             tasks=[task for task in batch["task"] for _ in range(w)],
             episodes=[ep for ep in episodes for _ in range(w)],
-            aux_loss=aux_loss,
         )
 
     def embed_demo_frames(self, frames: Tensor) -> Tensor:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import torch
 from torch import Tensor, nn
 
 from .config import DemoConditionedConfig
+from .state import loc_scale
 
 POSITION_SUFFIXES = ("_x", "_y", "_z")
 
@@ -43,10 +43,9 @@ class StateReadout(nn.Module):
         """``index`` of the dims; ``stats``: ``meta.stats[env_state_key]`` (mean/std of every dim)."""
         self.index.copy_(torch.as_tensor(index))
         if stats is not None:
-            mean = torch.as_tensor(np.asarray(stats["mean"]), dtype=torch.float32).flatten()[self.index]
-            std = torch.as_tensor(np.asarray(stats["std"]), dtype=torch.float32).flatten()[self.index]
-            self.loc.copy_(mean)
-            self.scale.copy_(std.clamp(min=1e-3))
+            loc, scale = loc_scale(stats)
+            self.loc.copy_(loc[self.index])
+            self.scale.copy_(scale[self.index])
 
     def loss(self, emb: Tensor, env_state: Tensor, mask: Tensor) -> Tensor:
         """Mean squared error over the real states (``mask``) and dims, in normalised units."""

@@ -13,6 +13,13 @@ from torch import Tensor, nn
 MIN_SCALE = 1e-3  # dimensions constant in the training data (e.g. a bowl's height) are not blown up
 
 
+def loc_scale(stats: dict[str, Any]) -> tuple[Tensor, Tensor]:
+    """Flat float32 mean and std (clamped to ``MIN_SCALE``) of a LeRobot feature's ``meta.stats`` entry."""
+    mean = torch.as_tensor(np.asarray(stats["mean"]), dtype=torch.float32).flatten()
+    std = torch.as_tensor(np.asarray(stats["std"]), dtype=torch.float32).flatten()
+    return mean, std.clamp(min=MIN_SCALE)
+
+
 class StateEncoder(nn.Module):
     """(N, in_dim) raw vectors -> (N, embed_dim): normalise with the training data's mean and std (kept as
     buffers, so a checkpoint carries them), then Linear + LeakyReLU(0.2) layers.
@@ -52,10 +59,9 @@ class StateEncoder(nn.Module):
         """Take ``mean``/``std`` of a LeRobot dataset feature (``meta.stats[key]``); None keeps identity."""
         if stats is None:
             return
-        mean = torch.as_tensor(np.asarray(stats["mean"]), dtype=torch.float32).reshape(self.loc.shape)
-        std = torch.as_tensor(np.asarray(stats["std"]), dtype=torch.float32).reshape(self.scale.shape)
-        self.loc.copy_(mean)
-        self.scale.copy_(std.clamp(min=MIN_SCALE))
+        loc, scale = loc_scale(stats)
+        self.loc.copy_(loc.reshape(self.loc.shape))
+        self.scale.copy_(scale.reshape(self.scale.shape))
 
     def set_noisy_dims(self, names: list[str] | None, suffixes: tuple[str, ...]) -> list[str]:
         """Flag the dimensions whose name ends with one of ``suffixes``; returns their names."""

@@ -215,7 +215,7 @@ class MetaBCPolicy(DemoConditionedPolicy):
             loss = loss + weight * task_loss
             for name, value in {**terms, "inner_loss_pre_adapt": pre_loss.item()}.items():
                 metrics[name] = metrics.get(name, 0.0) + weight * value
-        return self._with_aux_loss(loss, metrics, s), metrics
+        return self._with_aux_loss(loss, metrics, s, batch), metrics
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
