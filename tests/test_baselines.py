@@ -343,3 +343,16 @@ def test_lerobot_train_smoke(policy_type: str, dataset_root: Path, tmp_path: Pat
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
     assert json.loads((ckpt / "config.json").read_text())["type"] == policy_type
     assert (ckpt / "model.safetensors").exists() and (ckpt / "policy_preprocessor.json").exists()
+
+
+def test_vision_lr_gives_the_visual_heads_and_the_readout_their_own_group(dataset_root: Path) -> None:
+    setup = _setup("bc", dataset_root, vision_lr=1e-3)
+    policy = setup.policy
+    optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())  # as lerobot-train
+    rest, vision = optimizer.param_groups
+    assert rest["lr"] == policy.config.lr and vision["lr"] == 1e-3
+    heads = {id(p) for m in (policy.visual_rgbd, policy.visual_crop) for p in m.parameters()}
+    assert {id(p) for p in vision["params"]} == heads
+    assert len(rest["params"]) + len(vision["params"]) == len(list(policy.parameters()))
+    with pytest.raises(ValueError, match="vision_lr"):
+        PreTrainedConfig.get_choice_class("bc")(vision_lr=0.0)

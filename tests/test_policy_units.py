@@ -171,3 +171,20 @@ def test_keypoint_pooling_finds_the_peak_and_keeps_mean_checkpoints():
     # The paper's mean pooling adds no parameters: checkpoints written before the option still load.
     mean = VisualHead("small", use_depth=False, embed_dim=16, dropout=0.0, image_size=32)
     assert not any("keypoints" in name for name in mean.state_dict())
+
+
+def test_multiscale_pooling_adds_fine_keypoints_of_the_quarter_resolution_map():
+    from lerobot_scan.policies.common.visual import N_FINE_KEYPOINTS, SmallSATrunk
+
+    trunk = SmallSATrunk(3, width=8, pooling="multiscale")
+    mean = SmallSATrunk(3, width=8)
+    assert trunk.out_dim == mean.out_dim + 2 * N_FINE_KEYPOINTS
+    x = torch.rand(2, 3, 32, 32)
+    out = trunk(x)
+    assert out.shape == (2, trunk.out_dim)
+    fine = trunk.stem[:4](x)
+    assert fine.shape[-2:] == (8, 8)  # H/4: a 2-3 px object spans cells here, not a fraction of one
+    torch.testing.assert_close(out[:, mean.out_dim :], trunk.fine(fine))
+    # Same parameter names as the mean trunk plus the fine head: mean checkpoints are untouched.
+    extra = set(trunk.state_dict()) - set(mean.state_dict())
+    assert extra and all(name.startswith("fine.") for name in extra)

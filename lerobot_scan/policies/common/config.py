@@ -8,6 +8,8 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
+from lerobot_scan.policies.common.visual import POOLINGS
+
 # preset -> (trunk, image_size, max_demo_frames)
 PRESETS: dict[str, tuple[str, int, int]] = {
     "cpu": ("small", 64, 10),  # 10 demo frames: 1.7x the states/s of 20 (benchmarks/train.py)
@@ -67,8 +69,9 @@ class DemoConditionedConfig(PreTrainedConfig):
         positional_encoding: add PE_1D(t) to the action head's input (the paper's choice); False for the
             ablation that keeps the step out of the policy.
         dropout: dropout after the visual heads' dense layer (0.5, supp. Table 2).
-        pooling: how the visual trunks pool their final feature map: "mean" (global average, the paper) or
-            "keypoints" (spatial softmax, Levine et al. 2016: the expected image position of each channel).
+        pooling: how the visual trunks pool their final feature map: "mean" (global average, the paper),
+            "keypoints" (spatial softmax, Levine et al. 2016: the expected image position of each channel) or
+            "multiscale" (the mean plus keypoints of an early H/4 map, which localise 2-3 px objects).
         aux_state_weight: weight of the image track's auxiliary position loss (0 = off, the paper): a linear
             read-out of [emb^p; emb^crp] regresses the objects' positions of `env_state_key` in training
             only (`readout.py`); the training dataset must record that feature, evaluation needs none.
@@ -98,6 +101,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             command changes (within a window); 1 = the paper's plain mean. Against the "copycat" policy that
             repeats the gripper state it observes and so never starts a grasp (docs/design.md).
         lr: Adam learning rate (2e-4 in the paper; 2e-5 for fine-tuning).
+        vision_lr: learning rate of the visual heads and the auxiliary read-out (ACT's
+            `optimizer_lr_backbone`); None = `lr`. Windows of correlated frames teach them slowly at `lr`.
         weight_decay: Adam weight decay.
         grad_clip_norm: gradient clipping norm.
     """
@@ -156,6 +161,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     lambda_g: float = 1.0
     gripper_change_weight: float = 1.0
     lr: float = 2e-4
+    vision_lr: float | None = None
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0
 
@@ -191,10 +197,12 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`appearance_noise` must be >= 0. Got {self.appearance_noise}.")
         if self.random_shift < 0:
             raise ValueError(f"`random_shift` must be >= 0 pixels. Got {self.random_shift}.")
-        if self.pooling not in ("mean", "keypoints"):
-            raise ValueError(f"`pooling` must be 'mean' or 'keypoints'. Got {self.pooling!r}.")
+        if self.pooling not in POOLINGS:
+            raise ValueError(f"`pooling` must be one of {', '.join(POOLINGS)}. Got {self.pooling!r}.")
         if self.aux_state_weight < 0:
             raise ValueError(f"`aux_state_weight` must be >= 0. Got {self.aux_state_weight}.")
+        if self.vision_lr is not None and self.vision_lr <= 0:
+            raise ValueError(f"`vision_lr` must be > 0 (or None: `lr`). Got {self.vision_lr}.")
         if self.aux_state_weight > 0 and self.obs_type == "state":
             raise ValueError("`aux_state_weight` is for the image track: the state track sees the positions.")
         if not 0.0 <= self.dropout < 1.0:

@@ -189,8 +189,15 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         model_card.text += "\n" + card.sections(vars(self.config), task, dataset_repo_id, episodes, None)
         return model_card
 
-    def get_optim_params(self) -> Iterator[nn.Parameter]:
-        return self.parameters()
+    def get_optim_params(self) -> Iterator[nn.Parameter] | list[dict[str, Any]]:
+        if self.config.vision_lr is None:
+            return self.parameters()
+        vision = ("visual_rgbd.", "visual_crop.", "state_readout.")
+        named = list(self.named_parameters())
+        return [
+            {"params": [p for n, p in named if not n.startswith(vision)]},
+            {"params": [p for n, p in named if n.startswith(vision)], "lr": self.config.vision_lr},
+        ]
 
     def reset(self):
         """Called at every environment reset: restarts the playout step counter (the demos are kept)."""

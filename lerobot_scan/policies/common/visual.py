@@ -21,7 +21,8 @@ import torchvision
 from torch import Tensor, nn
 
 TRUNKS = ("small", "sa_resnet18")
-POOLINGS = ("mean", "keypoints")
+POOLINGS = ("mean", "keypoints", "multiscale")
+N_FINE_KEYPOINTS = 32
 
 
 class SpatialSoftmax(nn.Module):
@@ -44,6 +45,21 @@ class SpatialSoftmax(nn.Module):
 def pool(x: Tensor, keypoints: SpatialSoftmax | None) -> Tensor:
     """The trunks' output: the global mean of the final map (the paper), or its keypoints."""
     return x.mean(dim=(2, 3)) if keypoints is None else keypoints(x)
+
+
+class FineKeypoints(nn.Module):
+    """Keypoints of an early, fine (H/4) feature map: a 1x1 convolution to ``N_FINE_KEYPOINTS`` maps, then
+    :class:`SpatialSoftmax`. A 2-3 px object (the cube in a 64 px frame) is one cell of the trunk's H/8 or
+    H/16 map but several of the H/4 one, so its expected position there is sub-pixel accurate. The
+    "multiscale" pooling concatenates these with the global mean of the final map (the paper's output)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.conv = nn.Conv2d(channels, N_FINE_KEYPOINTS, kernel_size=1)
+        self.softmax = SpatialSoftmax()
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.softmax(self.conv(x))
 
 
 class ChannelSelfAttention2d(nn.Module):
@@ -84,7 +100,9 @@ class SAResNet18(nn.Module):
     def __init__(self, in_channels: int, pooling: str = "mean"):
         super().__init__()
         self.keypoints = SpatialSoftmax() if pooling == "keypoints" else None
+        self.fine = FineKeypoints(64) if pooling == "multiscale" else None
         self.out_dim = 512 * (2 if self.keypoints is not None else 1)
+        self.out_dim += 2 * N_FINE_KEYPOINTS if self.fine is not None else 0
         resnet = torchvision.models.resnet18(weights=None)
         if in_channels != 3:
             resnet.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
@@ -95,7 +113,9 @@ class SAResNet18(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         """x: (B, in_channels, H, W) -> (B, out_dim)."""
-        return pool(self.tail_attention(self.layers(self.head_attention(self.stem(x)))), self.keypoints)
+        x = self.layers[0](self.head_attention(self.stem(x)))  # H/4
+        out = pool(self.tail_attention(self.layers[1:](x)), self.keypoints)
+        return out if self.fine is None else torch.cat([out, self.fine(x)], dim=-1)
 
 
 class SmallSATrunk(nn.Module):
@@ -107,9 +127,10 @@ class SmallSATrunk(nn.Module):
     Args:
         in_channels: 3 for RGB, 1 for depth.
         width: channels of the first convolution; later ones are 2x, 4x, 4x.
-        pooling: "mean" (the paper's global average) or "keypoints" (:class:`SpatialSoftmax`; the last
-            convolution then keeps the H/8 map instead of halving it, so keypoints have 4x the positions).
-    Output: (B, 4 * width) mean-pooled, (B, 8 * width) keypoints.
+        pooling: "mean" (the paper's global average), "keypoints" (:class:`SpatialSoftmax`; the last
+            convolution then keeps the H/8 map instead of halving it, so keypoints have 4x the positions) or
+            "multiscale" (the mean plus :class:`FineKeypoints` of the second convolution's H/4 map).
+    Output: (B, 4 * width) mean-pooled, (B, 8 * width) keypoints, (B, 4 * width + 64) multiscale.
     """
 
     def __init__(self, in_channels: int, width: int = 16, pooling: str = "mean"):
@@ -125,11 +146,15 @@ class SmallSATrunk(nn.Module):
         self.head_attention = ChannelSelfAttention2d(4 * width)
         self.layers = nn.Sequential(nn.Conv2d(4 * width, 4 * width, 3, stride=last_stride, padding=1), act)
         self.tail_attention = ChannelSelfAttention2d(4 * width)
+        self.fine = FineKeypoints(2 * width) if pooling == "multiscale" else None
         self.out_dim = 4 * width * (2 if self.keypoints is not None else 1)
+        self.out_dim += 2 * N_FINE_KEYPOINTS if self.fine is not None else 0
 
     def forward(self, x: Tensor) -> Tensor:
         """x: (B, in_channels, H, W) -> (B, out_dim)."""
-        return pool(self.tail_attention(self.layers(self.head_attention(self.stem(x)))), self.keypoints)
+        fine = self.stem[:4](x)  # H/4, after the second convolution and its activation
+        out = pool(self.tail_attention(self.layers(self.head_attention(self.stem[4:](fine)))), self.keypoints)
+        return out if self.fine is None else torch.cat([out, self.fine(fine)], dim=-1)
 
 
 def make_trunk(name: str, in_channels: int, pooling: str = "mean") -> SAResNet18 | SmallSATrunk:
