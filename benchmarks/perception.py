@@ -31,16 +31,18 @@ from torch import Tensor, nn
 
 from gym_scan.dataset import ENV_STATE_KEY
 from lerobot_scan.policies.common.config import PRESETS
-from lerobot_scan.policies.common.visual import VisualHead, random_shift
+from lerobot_scan.policies.common.visual import POOLINGS, VisualHead, random_shift
 
 TARGETS = {"cube": ("cube_x", "cube_y"), "front bowl": ("front_bowl_x", "front_bowl_y"),
            "rear bowl": ("rear_bowl_x", "rear_bowl_y")}  # fmt: skip
 CAMERAS = {"front": "observation.images.front", "crop": "observation.images.crop"}
 DEPTH = "observation.images.depth"
+NEAR_M = 0.05  # "near" frames: the TCP within 5 cm (xy) of the resting cube, the final approach of a grasp
 
 
 def load(root: Path, repo_id: str) -> dict[str, Tensor | np.ndarray]:
-    """Every frame of the dataset: uint8 images, the target labels (m), episode index, resting-cube mask."""
+    """Every frame of the dataset: uint8 images, the target labels (m), episode index, resting-cube mask and
+    near mask (resting, TCP within ``NEAR_M`` of the cube in xy)."""
     ds = LeRobotDataset(repo_id, root=root)
     names = ds.meta.features[ENV_STATE_KEY]["names"]
     cols = [names.index(n) for pair in TARGETS.values() for n in pair]
@@ -48,29 +50,33 @@ def load(root: Path, repo_id: str) -> dict[str, Tensor | np.ndarray]:
     frames: dict[str, list[Tensor]] = {
         key: [] for key in (*CAMERAS.values(), DEPTH) if key in ds.meta.features
     }
-    states, episodes = [], []
+    states, tcps, episodes = [], [], []
     for i in range(len(ds)):
         item = ds[i]
         for key, out in frames.items():
             image = item[key] if key != DEPTH else item[key][:1]
             out.append((image * 255).round().to(torch.uint8))
         states.append(item[ENV_STATE_KEY].numpy())
+        tcps.append(item["observation.state"][:2].numpy())
         episodes.append(int(item["episode_index"]))
     state, episode = np.stack(states), np.array(episodes)
     first_z = {e: state[episode == e][0, z] for e in np.unique(episode)}
     resting = np.abs(state[:, z] - np.array([first_z[e] for e in episode])) < 0.005
     data: dict[str, Tensor | np.ndarray] = {key: torch.stack(v) for key, v in frames.items()}
-    data.update(labels=state[:, cols].astype(np.float32), episode=episode, resting=resting)
+    labels = state[:, cols].astype(np.float32)
+    near = resting & (np.linalg.norm(np.stack(tcps) - labels[:, :2], axis=1) < NEAR_M)
+    data.update(labels=labels, episode=episode, resting=resting, near=near)
     return data
 
 
-def errors_cm(pred: np.ndarray, labels: np.ndarray, resting: np.ndarray) -> dict[str, float]:
-    """Mean xy distance (cm) per target; the cube over resting frames only."""
-    out = {}
-    for j, name in enumerate(TARGETS):
-        rows = resting if name == "cube" else np.ones(len(labels), dtype=bool)
-        dist = np.linalg.norm(pred[rows, 2 * j : 2 * j + 2] - labels[rows, 2 * j : 2 * j + 2], axis=1)
-        out[name] = float(100 * dist.mean())
+def errors_cm(
+    pred: np.ndarray, labels: np.ndarray, resting: np.ndarray, near: np.ndarray
+) -> dict[str, float]:
+    """Mean xy distance (cm) per target; the cube over resting frames, and over the near ones of those."""
+    dist = {name: np.linalg.norm(pred[:, 2 * j : 2 * j + 2] - labels[:, 2 * j : 2 * j + 2], axis=1)
+            for j, name in enumerate(TARGETS)}  # fmt: skip
+    out = {name: float(100 * (d[resting] if name == "cube" else d).mean()) for name, d in dist.items()}
+    out["cube near"] = float(100 * dist["cube"][near].mean()) if near.any() else float("nan")
     return out
 
 
@@ -150,7 +156,7 @@ def main() -> None:
     parser.add_argument("--trunk", default=None)
     parser.add_argument("--image-size", type=int, default=None)
     parser.add_argument("--dropout", type=float, default=0.5)
-    parser.add_argument("--pooling", choices=["mean", "keypoints"], default="mean")
+    parser.add_argument("--pooling", choices=POOLINGS, default="mean")
     parser.add_argument("--random-shift", type=int, default=0)
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--batch-size", type=int, default=64)
@@ -168,9 +174,9 @@ def main() -> None:
     train, test = np.flatnonzero(~test_mask), np.flatnonzero(test_mask)
     if len(train) == 0 or len(test) == 0:
         raise SystemExit(f"need episodes on both sides of the split (--holdout {args.holdout})")
-    labels, resting = data["labels"][test], data["resting"][test]
+    labels, masks = data["labels"][test], (data["resting"][test], data["near"][test])
     results = {
-        "mean": errors_cm(np.broadcast_to(data["labels"][train].mean(0), labels.shape), labels, resting)
+        "mean": errors_cm(np.broadcast_to(data["labels"][train].mean(0), labels.shape), labels, *masks)
     }
     policy = None
     if args.policy_path is not None:
@@ -189,19 +195,20 @@ def main() -> None:
             pred = probe_frozen(head, data, camera, train, test)
         else:
             pred = probe_fresh(args, data, camera, train, test)
-        results[camera] = {**errors_cm(pred, labels, resting), "seconds": time.perf_counter() - start}
+        results[camera] = {**errors_cm(pred, labels, *masks), "seconds": time.perf_counter() - start}
 
     trunk, size = head_spec(args)
     heads = f"{trunk}, {size} px, {args.pooling} pooling, dropout {args.dropout}"
     mode = f"frozen encoders of {args.policy_path}" if policy else f"fresh {heads}, {args.steps} steps"
     n_train, n_test = len(np.unique(data["episode"][train])), len(np.unique(data["episode"][test]))
     print(f"{args.repo_id}: {n_train} training / {n_test} held-out episodes, {len(test)} frames; {mode}")
+    columns = (*TARGETS, "cube near")
     print(
-        f"{'read-out from':<14} " + " ".join(f"{t + ' cm':>14}" for t in TARGETS) + f" {'x mean (cube)':>14}"
+        f"{'read-out from':<14} " + " ".join(f"{t + ' cm':>14}" for t in columns) + f" {'x mean (cube)':>14}"
     )
     for source, errs in results.items():
         ratio = errs["cube"] / results["mean"]["cube"]
-        print(f"{source:<14} " + " ".join(f"{errs[t]:>14.2f}" for t in TARGETS) + f" {ratio:>14.2f}")
+        print(f"{source:<14} " + " ".join(f"{errs[t]:>14.2f}" for t in columns) + f" {ratio:>14.2f}")
     if args.json:
         args.json.write_text(json.dumps({"mode": mode, "errors_cm": results}, indent=2) + "\n")
 

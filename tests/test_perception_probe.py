@@ -37,7 +37,7 @@ def check(result: Path, sources: set[str]) -> dict:
     errors = json.loads(result.read_text())["errors_cm"]
     assert set(errors) == {"mean"} | sources
     for source in errors.values():
-        for target in ("cube", "front bowl", "rear bowl"):
+        for target in ("cube", "front bowl", "rear bowl", "cube near"):  # every playout nears the cube
             assert math.isfinite(source[target]) and 0 <= source[target] < 50
     assert errors["mean"]["cube"] > 0.5  # the cube moves between episodes: the mean is no answer
     return errors
