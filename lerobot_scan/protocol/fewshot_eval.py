@@ -165,7 +165,7 @@ def plot_results(results: dict[str, Any], path: Path) -> None:
         )
         ax.set_xticks([j + 0.4 - width / 2 for j in range(len(envs))], envs, rotation=90, fontsize=7)
     ax.set_ylabel("success (%)")
-    ax.set_xlabel("novel environment")
+    ax.set_xlabel(f"{results.get('split', 'novel')} environment")
     ax.set_ylim(0, 100)
     ax.set_title(f"{results['task']} · demos: {results['demo_root']}", fontsize=8)
     ax.legend(fontsize=7)

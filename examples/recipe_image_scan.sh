@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Image SCAN on 2 CPU cores (issue 14, rungs (b) and (c)): the recipe of image BC that grasps
+# (examples/recipe_image_bc.sh: auxiliary position loss, vision lr 1e-3, no dropout, windows of 8) on all
+# 110 base environments with UR5e demos, validated on base and novel environments, meta-tested on the 56
+# novel ones. Every step resumes. Run it whole, or one step:
+#   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
+# Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), TRIALS (test trials per novel env, paper: 20),
+# WATCH=1 (validate while training), EXTRA (lerobot-train flags).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
+BIN=.venv/bin
+DATA=${DATA:-data/images}
+OUT=${OUT:-outputs/images/scan_pp}
+STEPS=${STEPS:-12000}
+EPISODES=${EPISODES:-10}
+TRIALS=${TRIALS:-20}
+EXTRA=${EXTRA:-}
+NOVEL_VAL=3,7,18,22,33,37,48,52  # one novel env per target bowl, 4 front + 4 rear targets
+BASE_VAL=0,10,21,23,46,63,77,98  # base envs of training (held-out trial seeds): 4 front, 4 rear, one pair
+COLLECT="$BIN/gym-scan-collect --task pp --env-indices all --workers 2"
+
+collect() {
+  # Panda playouts of all 110 base envs (both orders of every bowl pair), noise-injected (DART), one cube
+  # position per episode; clean UR5e demos of the base envs (training) and of the novel envs (meta-test).
+  $COLLECT --split base --robot panda --episodes-per-env "$EPISODES" --seed 0 --action-noise 0.01 \
+    --gripper-flip 0.01 --root $DATA/pp_base_panda_dart --repo-id local/scan_pp_base_panda_dart
+  $COLLECT --split base --robot ur5e --episodes-per-env 6 --seed 0 \
+    --root $DATA/pp_base_ur5e --repo-id local/scan_pp_base_ur5e
+  $COLLECT --split novel --robot ur5e --episodes-per-env 6 --seed 100 \
+    --root $DATA/pp_novel_ur5e --repo-id local/scan_pp_novel_ur5e
+}
+
+train() {
+  local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
+  if [ -f "$last" ]; then
+    $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
+  else
+    # shellcheck disable=SC2086
+    $BIN/lerobot-train --policy.type=scan --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
+      --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 $EXTRA \
+      --policy.demo_root=$DATA/pp_base_ur5e --policy.demo_repo_id=local/scan_pp_base_ur5e \
+      --dataset.repo_id=local/scan_pp_base_panda_dart --dataset.root=$DATA/pp_base_panda_dart \
+      --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed=1 \
+      --output_dir=$OUT/train
+  fi
+}
+
+validate() {
+  # Rung (b) on base envs (held-out seeds; choose by these) and generalisation on novel validation envs.
+  $BIN/scan-checkpoint-eval --train-dir $OUT/train --set base=$DATA/pp_base_ur5e:$BASE_VAL \
+    --set novel=$DATA/pp_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 \
+    ${WATCH:+--watch --until-step "$STEPS"}
+}
+
+test_best() {
+  # Rung (c): all 56 novel envs, K = 5 and 1, and the swapped-demos control (each env gets its reverse's).
+  local step ckpt
+  step=$(python3 -c "import json; print(json.load(open('$OUT/train/val/best.json'))['checkpoint'])")
+  ckpt=$OUT/train/$step/pretrained_model
+  $BIN/scan-fewshot-eval --policy-path "$ckpt" --demo-root $DATA/pp_novel_ur5e --shots 5 1 --env-indices all \
+    --episodes-per-env "$TRIALS" --workers 2 --render-size 64 --output-dir $OUT/test_ur5e
+  $BIN/scan-fewshot-eval --policy-path "$ckpt" --demo-root $DATA/pp_novel_ur5e --shots 5 --env-indices all \
+    --episodes-per-env "$TRIALS" --workers 2 --render-size 64 --swap-demos --output-dir $OUT/test_ur5e_swapped
+}
+
+case "${1:-all}" in
+  collect) collect ;;
+  train) train ;;
+  validate) validate ;;
+  test) test_best ;;
+  all) collect; train; validate; test_best ;;
+  *) echo "usage: bash examples/recipe_image_scan.sh [collect|train|validate|test|all]" >&2; exit 2 ;;
+esac
