@@ -1,6 +1,7 @@
 """Hub-style loading as users do it, offline: the shipped state-track checkpoint laid out in a Hugging Face
 cache (``$HF_HOME/hub/models--<org>--<name>/snapshots/<rev>/``) loads by repo id with
-``ScanPolicy.from_pretrained`` and with ``lerobot-eval --policy.path=<org>/<name>``."""
+``ScanPolicy.from_pretrained`` and with ``lerobot-eval --policy.path=<org>/<name>``; every shipped folder
+loads without training paths, and the shipped image policy grasps."""
 
 from __future__ import annotations
 
@@ -87,3 +88,26 @@ def test_shipped_checkpoints_load_without_training_paths(name: str) -> None:
         "Meta-test" in (folder / "README.md").read_text()
         and "/work/" not in (folder / "config.json").read_text()
     )
+
+
+def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
+    """`checkpoints/bc_pp_image` (images only, rung (a) of results/perception) picks and places through the
+    real `lerobot-eval` on two of its environments, with trial seeds of its held-out test."""
+    from lerobot_scan.policies.bc.modeling_bc import BCPolicy
+
+    folder = SHIPPED.parent / "bc_pp_image"
+    policy = BCPolicy.from_pretrained(folder)
+    assert policy.config.obs_type == "images" and policy.config.aux_state_weight > 0
+    assert "/work/" not in (folder / "config.json").read_text()
+    assert "96.25" in (folder / "README.md").read_text()
+    out = tmp_path / "eval"
+    proc = subprocess.run([str(Path(sys.executable).parent / "lerobot-eval"), f"--policy.path={folder}",
+                           "--policy.device=cpu", "--env.type=scan", "--env.split=base",
+                           "--env.env_indices=[0,63]", "--env.render_size=32", "--eval.n_episodes=2",
+                           "--eval.batch_size=2", "--eval.use_async_envs=false", "--seed=1000",
+                           f"--output_dir={out}"],
+                          env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"},
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    overall = json.loads((out / "eval_info.json").read_text())["overall"]
+    assert overall["n_episodes"] == 4 and overall["pc_success"] == 100.0

@@ -84,3 +84,11 @@ def test_scan_export_card_carries_the_measured_meta_test(tmp_path, capsys):
     assert ModelCard(text).data.library_name == "lerobot"
     assert export([str(SHIPPED), str(tmp_path / "x"), "--results", str(tmp_path / "missing.json")]) == 2
     assert "missing.json" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_usage_gives_bc_no_demo_flags_and_takes_the_environments():
+    from lerobot_scan.policies.common.card import usage
+
+    assert "--policy.demo_root" in usage({"type": "scan", "n_demos": 5}, None)
+    bc = usage({"type": "bc"}, "ScanPickPlace-v0", "--env.split=base --env.env_indices='[0]'")
+    assert "demo_root" not in bc and "--env.split=base --env.env_indices='[0]'" in bc

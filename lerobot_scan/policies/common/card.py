@@ -23,15 +23,20 @@ def collection_task(root: Path) -> str | None:
     return next((env_id for env_id, name in ENV_IDS.items() if name == task), None)
 
 
-def usage(config: dict[str, Any], task: str | None) -> str:
-    """The lerobot-eval command that conditions the policy on K demos of the target environments."""
+def usage(config: dict[str, Any], task: str | None, env_flags: str = "--env.split=novel") -> str:
+    """The lerobot-eval command that conditions the policy on K demos of the target environments (BC, which
+    reads none, gets no demo flags); ``env_flags`` picks the environments."""
     state = "--env.obs_type=state " if config.get("obs_type") == "state" else ""
     k = config.get("n_demos", 5)
-    demos = f"--policy.demo_root=<demos of the target environments> --policy.n_demos={k}"
+    demos = (
+        ""
+        if config.get("type") == "bc"
+        else f" --policy.demo_root=<demos of the target environments> --policy.n_demos={k}"
+    )
     return "\n".join([
         "```bash",
-        f"lerobot-eval --policy.path=<this folder or repo id> --policy.device=cpu {demos} \\",
-        f"  --env.type=scan --env.task={task or DEFAULT_TASK} --env.split=novel {state}--eval.batch_size=1 "
+        f"lerobot-eval --policy.path=<this folder or repo id> --policy.device=cpu{demos} \\",
+        f"  --env.type=scan --env.task={task or DEFAULT_TASK} {env_flags} {state}--eval.batch_size=1 "
         "--eval.use_async_envs=false",
         "```",
     ])  # fmt: skip
