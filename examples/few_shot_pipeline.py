@@ -15,8 +15,9 @@ Two tracks run by default (`--track both`):
   on 2 CPU cores, evaluated on novel environments next to the swap control (demos of the reverse
   environment: a policy that reads its demos must then fail), and the shipped checkpoint
   `checkpoints/scan_pp_state` evaluated the same way.
-- **images** (the paper's inputs): the tiny embedded pipeline, which proves every stage works in minutes;
-  it is far too small to learn the task (see the README's status).
+- **images** (the paper's inputs): the tiny embedded pipeline, which proves every stage works in minutes
+  and is far too small to learn the task, then the shipped image BC `checkpoints/bc_pp_image` (BC from
+  the cameras alone, which grasps: results/perception/) on the 4 base environments it was trained on.
 
 Every step is skipped when its output is already complete, so an interrupted run continues where it stopped.
 `--scale cpu` is the recipe of the first real image run reported in the README (about an hour on 2 cores).
@@ -75,6 +76,9 @@ STATE_SCALE = Scale(
     obs_type="state",
 )  # fmt: skip
 SHIPPED_STATE_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
+# Image BC that grasps (results/perception/, rung (a)), on the 4 base environments it was trained on.
+SHIPPED_IMAGE_BC = SHIPPED_STATE_CHECKPOINT.parent / "bc_pp_image"
+IMAGE_BC_ENVS = "0,21,46,63"
 # Baselines' own settings in the different-expert setting of the pipeline (UR5e demos, Panda agent).
 # TaskEmb keeps its own max_demo_frames default (2: it only reads first and last frames).
 POLICY_FLAGS = {"metabc": ["--policy.algorithm=daml"]}
@@ -215,6 +219,32 @@ def pipeline(out: Path, policy: str, task: str, scale: Scale, shipped: Path | No
     return lines
 
 
+def shipped_image_bc(out: Path, any_dataset: Path) -> list[str]:
+    """`checkpoints/bc_pp_image` from images on its 4 base environments, held-out trial seeds: an image
+    policy that grasps. BC reads no demos, so `--demo-root` can be any dataset."""
+    eval_dir = out / "eval" / "shipped_bc_pp_image"
+    run(
+        [
+            console_script("scan-fewshot-eval"),
+            f"--policy-path={SHIPPED_IMAGE_BC}",
+            "--split=base",
+            f"--env-indices={IMAGE_BC_ENVS}",
+            f"--demo-root={any_dataset}",
+            "--episodes-per-env=2",
+            "--render-size=64",
+            "--shots=5",
+            f"--output-dir={eval_dir}",
+        ],
+        out / "logs" / "eval_shipped_bc_pp_image.log",
+    )
+    summary = json.loads((eval_dir / "results.json").read_text())["shots"]["5"]
+    return [
+        f"  {'shipped_bc_pp_image':28s} success {format_mean_std(summary)}, pick "
+        f"{100 * summary['stage_success_mean'][0]:.0f} % on base environments {IMAGE_BC_ENVS} "
+        f"({eval_dir / 'results.json'})"
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--track", choices=["both", "state", "images"], default="both")
@@ -233,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["state track:", *pipeline(out / "state", args.policy, args.task, STATE_SCALE, shipped)]
     if args.track in ("both", "images"):
         lines += ["image track:", *pipeline(out / "images", args.policy, args.task, SCALES[args.scale])]
+        if args.task == "pp":
+            lines += shipped_image_bc(out / "images", out / "images" / "data" / "pp_base_panda")
     minutes = (time.time() - start) / 60
     print(f"\n[pipeline] finished in {minutes:.1f} min")
     print("\n".join(lines))
