@@ -93,8 +93,9 @@ class SAResNet18(nn.Module):
 
     Args:
         in_channels: 3 for RGB, 1 for depth.
-        pooling: "mean" (global average pooling, the paper) or "keypoints" (:class:`SpatialSoftmax`).
-    Output: (B, 512) after global average pooling, (B, 1024) keypoints.
+        pooling: "mean" (global average pooling, the paper), "keypoints" (:class:`SpatialSoftmax`) or
+            "multiscale" (the mean plus :class:`FineKeypoints` of `layer1`'s H/4 map).
+    Output: (B, 512) after global average pooling, (B, 1024) keypoints, (B, 576) multiscale.
     """
 
     def __init__(self, in_channels: int, pooling: str = "mean"):
