@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from lerobot.datasets import LeRobotDataset
+from lerobot.utils.constants import OBS_STATE
 from torch import Tensor, nn
 
 from gym_scan.dataset import ENV_STATE_KEY
@@ -57,7 +58,7 @@ def load(root: Path, repo_id: str) -> dict[str, Tensor | np.ndarray]:
             image = item[key] if key != DEPTH else item[key][:1]
             out.append((image * 255).round().to(torch.uint8))
         states.append(item[ENV_STATE_KEY].numpy())
-        tcps.append(item["observation.state"][:2].numpy())
+        tcps.append(item[OBS_STATE][:2].numpy())
         episodes.append(int(item["episode_index"]))
     state, episode = np.stack(states), np.array(episodes)
     first_z = {e: state[episode == e][0, z] for e in np.unique(episode)}

@@ -33,7 +33,7 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from lerobot_scan.protocol.fewshot_eval import console_script
@@ -44,7 +44,7 @@ from lerobot_scan.protocol.report import format_mean_std
 class Scale:
     base_envs: str  # gym-scan-collect --env-indices of the base split
     base_episodes: int  # demos per base environment and arm
-    novel_envs: str  # novel environments used at meta-test
+    novel_envs: str  # environments of the meta-test (novel unless the evaluation says --split=base)
     novel_demos: int  # demos per novel environment (the bank the K are drawn from)
     steps: int  # lerobot-train steps
     batch_size: int
@@ -222,20 +222,9 @@ def pipeline(out: Path, policy: str, task: str, scale: Scale, shipped: Path | No
 def shipped_image_bc(out: Path, any_dataset: Path) -> list[str]:
     """`checkpoints/bc_pp_image` from images on its 4 base environments, held-out trial seeds: an image
     policy that grasps. BC reads no demos, so `--demo-root` can be any dataset."""
-    eval_dir = out / "eval" / "shipped_bc_pp_image"
-    run(
-        [
-            console_script("scan-fewshot-eval"),
-            f"--policy-path={SHIPPED_IMAGE_BC}",
-            "--split=base",
-            f"--env-indices={IMAGE_BC_ENVS}",
-            f"--demo-root={any_dataset}",
-            "--episodes-per-env=2",
-            "--render-size=64",
-            "--shots=5",
-            f"--output-dir={eval_dir}",
-        ],
-        out / "logs" / "eval_shipped_bc_pp_image.log",
+    scale = replace(SCALES["tiny"], novel_envs=IMAGE_BC_ENVS, episodes_per_env=2, shots=(5,))
+    eval_dir = fewshot_eval(
+        out, "shipped_bc_pp_image", SHIPPED_IMAGE_BC, "pp", any_dataset, scale, "--split=base"
     )
     summary = json.loads((eval_dir / "results.json").read_text())["shots"]["5"]
     return [

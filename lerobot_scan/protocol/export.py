@@ -41,7 +41,7 @@ def model_card(config: dict[str, Any], card: dict[str, Any], results: dict[str, 
         "",
         "## Use",
         "",
-        card_sections.usage(config, card.get("task"), card.get("env flags", "--env.split=novel")),
+        card_sections.usage(config, card.get("task"), card.get("env flags")),
         "",
     ]
     for title in ("training data", "training command"):

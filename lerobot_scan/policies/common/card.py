@@ -23,11 +23,12 @@ def collection_task(root: Path) -> str | None:
     return next((env_id for env_id, name in ENV_IDS.items() if name == task), None)
 
 
-def usage(config: dict[str, Any], task: str | None, env_flags: str = "--env.split=novel") -> str:
+def usage(config: dict[str, Any], task: str | None, env_flags: str | None = None) -> str:
     """The lerobot-eval command that conditions the policy on K demos of the target environments (BC, which
-    reads none, gets no demo flags); ``env_flags`` picks the environments."""
+    reads none, gets no demo flags); ``env_flags`` picks the environments (None: the novel split)."""
     state = "--env.obs_type=state " if config.get("obs_type") == "state" else ""
     k = config.get("n_demos", 5)
+    envs = env_flags or "--env.split=novel"
     demos = (
         ""
         if config.get("type") == "bc"
@@ -36,7 +37,7 @@ def usage(config: dict[str, Any], task: str | None, env_flags: str = "--env.spli
     return "\n".join([
         "```bash",
         f"lerobot-eval --policy.path=<this folder or repo id> --policy.device=cpu{demos} \\",
-        f"  --env.type=scan --env.task={task or DEFAULT_TASK} {env_flags} {state}--eval.batch_size=1 "
+        f"  --env.type=scan --env.task={task or DEFAULT_TASK} {envs} {state}--eval.batch_size=1 "
         "--eval.use_async_envs=false",
         "```",
     ])  # fmt: skip
