@@ -3,7 +3,7 @@
 # policy type, validate, meta-test (the paper's Table 1 in the state track; results/state_track/).
 # Every step resumes: collections skip what is staged, lerobot-train resumes from its last checkpoint,
 # scan-fewshot-eval reuses finished pieces. Run it whole, or one step:
-#   bash examples/recipe_state.sh [collect|train|test|all]
+#   bash examples/recipe_state.sh [collect|train|select|test|all]
 # Knobs: TASK=pp|ppp, TYPES="scan bc ..." (policy types), STEPS, OUT, DATA; for test: TRIALS (per novel
 # env, paper: 20), SHOTS ("5 1"), EXPERTS ("ur5e panda"), SWAP (1 = run the swapped-demos control), WORKERS;
 # DEMOS=ur5e|panda: the training demos' arm (ur5e: different expert, the default; panda: same expert, then
@@ -25,6 +25,7 @@ EXTRA=${EXTRA:-}  # extra lerobot-train flags, e.g. "--policy.appearance_noise=0
 TYPES=${TYPES:-"scan bc taskemb tanet metabc"}
 DEMOS=${DEMOS:-ur5e}
 GYM_ID=$([ "$TASK" = ppp ] && echo ScanPickPlacePush-v0 || echo ScanPickPlace-v0)
+BASE_VAL=0,10,21,23,46,63,77,98  # base envs for checkpoint choice (held-out trial seeds): 4 front, 4 rear, one pair
 COLLECT="$BIN/gym-scan-collect --task $TASK --obs-type state --env-indices all --workers 2"
 
 collect() {
@@ -67,22 +68,38 @@ train() {
   done
 }
 
+select_ckpts() {
+  # Closed-loop success of every checkpoint on base envs with the training demos' arm (held-out seeds);
+  # training oscillates from checkpoint to checkpoint, so `test` takes the best one (train_<type>/val/best.json).
+  local type
+  for type in $TYPES; do
+    $BIN/scan-checkpoint-eval --train-dir "$OUT/train_$type" --task $GYM_ID \
+      --set base=$DATA/${TASK}_base_$DEMOS:$BASE_VAL --shots 5 --episodes-per-env 3 --seed 2000
+  done
+}
+
 test_all() {
   # The paper's protocol on all 56 novel envs: K-shot with UR5e demos (different expert) and Panda demos
   # (same expert), and the swapped-demos control (each env conditioned on its reverse env's demos).
-  local type ckpt expert
+  # After `select`, the chosen checkpoint is tested and its step names the folders (test_<type>_<arm>_step<N>).
+  local type ckpt expert tag best
   for type in $TYPES; do
-    ckpt=$OUT/train_$type/checkpoints/last/pretrained_model
+    ckpt=$OUT/train_$type/checkpoints/last/pretrained_model tag=""
+    best=$OUT/train_$type/val/best.json
+    if [ -f "$best" ]; then
+      tag=_step$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['step'])" "$best")
+      ckpt=$OUT/train_$type/$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['checkpoint'])" "$best")/pretrained_model
+    fi
     for expert in $EXPERTS; do
       # shellcheck disable=SC2086
       $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$expert \
         --shots $SHOTS --env-indices all --episodes-per-env "$TRIALS" --workers "$WORKERS" --render-size 64 \
-        --output-dir $OUT/test_${type}_$expert
+        --output-dir "$OUT/test_${type}_$expert$tag"
     done
     if [ "$SWAP" = 1 ]; then
       $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
         --shots 5 --env-indices all --episodes-per-env "$TRIALS" --workers "$WORKERS" --render-size 64 \
-        --swap-demos --output-dir $OUT/test_${type}_ur5e_swapped
+        --swap-demos --output-dir "$OUT/test_${type}_ur5e${tag}_swapped"
     fi
   done
 }
@@ -90,7 +107,8 @@ test_all() {
 case "${1:-all}" in
   collect) collect ;;
   train) train ;;
+  select) select_ckpts ;;
   test) test_all ;;
-  all) collect; train; test_all ;;
-  *) echo "usage: bash examples/recipe_state.sh [collect|train|test|all]" >&2; exit 2 ;;
+  all) collect; train; select_ckpts; test_all ;;
+  *) echo "usage: bash examples/recipe_state.sh [collect|train|select|test|all]" >&2; exit 2 ;;
 esac
