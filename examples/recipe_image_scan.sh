@@ -5,6 +5,7 @@
 # novel ones. Every step resumes. Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
 # Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), TRIALS (test trials per novel env, paper: 20),
+# CONTROL_TRIALS (for the swap and K = 1), BATCH (envs per lerobot-eval batch),
 # WATCH=1 (validate while training), EXTRA (lerobot-train flags).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,6 +16,8 @@ OUT=${OUT:-outputs/images/scan_pp}
 STEPS=${STEPS:-12000}
 EPISODES=${EPISODES:-10}
 TRIALS=${TRIALS:-20}
+CONTROL_TRIALS=${CONTROL_TRIALS:-$TRIALS}
+BATCH=${BATCH:-10}
 EXTRA=${EXTRA:-}
 NOVEL_VAL=3,7,18,22,33,37,48,52  # one novel env per target bowl, 4 front + 4 rear targets
 BASE_VAL=0,10,21,23,46,63,77,98  # base envs of training (held-out trial seeds): 4 front, 4 rear, one pair
@@ -54,14 +57,16 @@ validate() {
 }
 
 test_best() {
-  # Rung (c): all 56 novel envs, K = 5 and 1, and the swapped-demos control (each env gets its reverse's).
+  # Rung (c): all 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and
+  # K = 1 at CONTROL_TRIALS per env. BATCH envs step together in each lerobot-eval (same trial seeds).
   local step ckpt
   step=$(python3 -c "import json; print(json.load(open('$OUT/train/val/best.json'))['checkpoint'])")
   ckpt=$OUT/train/$step/pretrained_model
-  $BIN/scan-fewshot-eval --policy-path "$ckpt" --demo-root $DATA/pp_novel_ur5e --shots 5 1 --env-indices all \
-    --episodes-per-env "$TRIALS" --workers 2 --render-size 64 --output-dir $OUT/test_ur5e
-  $BIN/scan-fewshot-eval --policy-path "$ckpt" --demo-root $DATA/pp_novel_ur5e --shots 5 --env-indices all \
-    --episodes-per-env "$TRIALS" --workers 2 --render-size 64 --swap-demos --output-dir $OUT/test_ur5e_swapped
+  local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --demo-root $DATA/pp_novel_ur5e --env-indices all \
+    --workers 2 --batch-size $BATCH --render-size 64"
+  $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_ur5e
+  $run_eval --shots 5 --episodes-per-env "$CONTROL_TRIALS" --swap-demos --output-dir $OUT/test_ur5e_swapped
+  $run_eval --shots 1 --episodes-per-env "$CONTROL_TRIALS" --output-dir $OUT/test_ur5e_k1
 }
 
 case "${1:-all}" in
