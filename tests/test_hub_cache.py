@@ -1,7 +1,7 @@
 """Hub-style loading as users do it, offline: the shipped state-track checkpoint laid out in a Hugging Face
 cache (``$HF_HOME/hub/models--<org>--<name>/snapshots/<rev>/``) loads by repo id with
 ``ScanPolicy.from_pretrained`` and with ``lerobot-eval --policy.path=<org>/<name>``; every shipped folder
-loads without training paths, and the shipped image policy grasps."""
+loads without training paths, the shipped image BC grasps and the shipped image SCAN reads its demos."""
 
 from __future__ import annotations
 
@@ -17,6 +17,9 @@ import pytest
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
 REPO_ID = "scan-lerobot/scan_pp_state"
 REVISION = "0123456789abcdef0123456789abcdef01234567"
+# A novel environment (rear-slot target) where scan_pp_image succeeded on the meta-test's first two trial
+# seeds, and its reverse environment (same bowls, other target), whose demos make the swap control.
+IMAGE_SCAN_ENV, IMAGE_SCAN_REVERSE = 14, 1
 
 
 def make_hub_cache(folder: Path, repo_id: str, hf_home: Path) -> Path:
@@ -111,3 +114,31 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     overall = json.loads((out / "eval_info.json").read_text())["overall"]
     assert overall["n_episodes"] == 4 and overall["pc_success"] == 100.0
+
+
+def test_shipped_image_scan_reads_its_demos_in_lerobot_eval(tmp_path: Path) -> None:
+    """`checkpoints/scan_pp_image` (images only, rung (c) of results/perception) succeeds on a novel
+    environment it never saw from 5 fresh UR5e image demos, and fails when the demos are its reverse
+    environment's (same scene, other bowl): it reads them. The real `scan-fewshot-eval` and `lerobot-eval`."""
+    from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
+
+    folder = SHIPPED.parent / "scan_pp_image"
+    policy = ScanPolicy.from_pretrained(folder)
+    assert policy.config.obs_type == "images" and policy.config.demo_root is None
+    assert "/work/" not in (folder / "config.json").read_text()
+    bin_dir, env = Path(sys.executable).parent, {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    demos = tmp_path / "demos"
+    subprocess.run([str(bin_dir / "gym-scan-collect"), "--task", "pp", "--split", "novel", "--robot", "ur5e",
+                    "--env-indices", f"{IMAGE_SCAN_ENV},{IMAGE_SCAN_REVERSE}", "--episodes-per-env", "5",
+                    "--seed", "100", "--workers", "1", "--root", str(demos)],
+                   check=True, env=env, capture_output=True)  # fmt: skip
+    successes = {}
+    for swap in (False, True):
+        out = tmp_path / f"eval_swap{int(swap)}"
+        subprocess.run([str(bin_dir / "scan-fewshot-eval"), "--policy-path", str(folder), "--demo-root", str(demos),
+                        "--shots", "5", "--env-indices", str(IMAGE_SCAN_ENV), "--episodes-per-env", "2",
+                        "--batch-size", "2", "--render-size", "32", "--output-dir", str(out),
+                        *(["--swap-demos"] if swap else [])],
+                       check=True, env=env, capture_output=True)  # fmt: skip
+        successes[swap] = json.loads((out / "results.json").read_text())["shots"]["5"]["success_mean"]
+    assert successes == {False: 1.0, True: 0.0}
