@@ -135,9 +135,10 @@ def test_shipped_image_scan_reads_its_demos_in_lerobot_eval(tmp_path: Path) -> N
     successes = {}
     for swap in (False, True):
         out = tmp_path / f"eval_swap{int(swap)}"
-        subprocess.run([str(bin_dir / "scan-fewshot-eval"), "--policy-path", str(folder), "--demo-root", str(demos),
-                        "--shots", "5", "--env-indices", str(IMAGE_SCAN_ENV), "--episodes-per-env", "2",
-                        "--batch-size", "2", "--render-size", "32", "--output-dir", str(out),
+        subprocess.run([str(bin_dir / "scan-fewshot-eval"), "--policy-path", str(folder),
+                        "--demo-root", str(demos), "--shots", "5", "--env-indices", str(IMAGE_SCAN_ENV),
+                        "--episodes-per-env", "2", "--batch-size", "2", "--render-size", "32",
+                        "--output-dir", str(out),
                         *(["--swap-demos"] if swap else [])],
                        check=True, env=env, capture_output=True)  # fmt: skip
         successes[swap] = json.loads((out / "results.json").read_text())["shots"]["5"]["success_mean"]
