@@ -5,7 +5,7 @@
 # novel ones. Every step resumes. Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
 # Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), TRIALS (test trials per novel env, paper: 20),
-# CONTROL_TRIALS (for the swap and K = 1), BATCH (envs per lerobot-eval batch),
+# CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per lerobot-eval batch),
 # WATCH=1 (validate while training), EXTRA (lerobot-train flags).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -58,7 +58,7 @@ validate() {
 
 test_best() {
   # Rung (c): all 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and
-  # K = 1 at CONTROL_TRIALS per env. BATCH envs step together in each lerobot-eval (same trial seeds).
+  # K = 1 at CONTROL_TRIALS per env. BATCH trials of an env step together (the same trial seeds).
   local step ckpt
   step=$(python3 -c "import json; print(json.load(open('$OUT/train/val/best.json'))['checkpoint'])")
   ckpt=$OUT/train/$step/pretrained_model
