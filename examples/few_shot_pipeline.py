@@ -16,8 +16,9 @@ Two tracks run by default (`--track both`):
   environment: a policy that reads its demos must then fail), and the shipped checkpoint
   `checkpoints/scan_pp_state` evaluated the same way.
 - **images** (the paper's inputs): the tiny embedded pipeline, which proves every stage works in minutes
-  and is far too small to learn the task, then the shipped image BC `checkpoints/bc_pp_image` (BC from
-  the cameras alone, which grasps: results/perception/) on the 4 base environments it was trained on.
+  and is far too small to learn the task, the shipped image SCAN `checkpoints/scan_pp_image` on the same
+  novel environments and demos (71 % on all 56: results/perception/), then the shipped image BC
+  `checkpoints/bc_pp_image` (BC from the cameras alone) on the 4 base environments it was trained on.
 
 Every step is skipped when its output is already complete, so an interrupted run continues where it stopped.
 `--scale cpu` is the recipe of the first real image run reported in the README (about an hour on 2 cores).
@@ -78,6 +79,7 @@ STATE_SCALE = Scale(
 SHIPPED_STATE_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
 # Image BC that grasps (results/perception/, rung (a)), on the 4 base environments it was trained on.
 SHIPPED_IMAGE_BC = SHIPPED_STATE_CHECKPOINT.parent / "bc_pp_image"
+SHIPPED_IMAGE_SCAN = SHIPPED_STATE_CHECKPOINT.parent / "scan_pp_image"
 IMAGE_BC_ENVS = "0,21,46,63"
 # Baselines' own settings in the different-expert setting of the pipeline (UR5e demos, Panda agent).
 # TaskEmb keeps its own max_demo_frames default (2: it only reads first and last frames).
@@ -251,7 +253,11 @@ def main(argv: list[str] | None = None) -> int:
         shipped = SHIPPED_STATE_CHECKPOINT if args.task == "pp" else None
         lines += ["state track:", *pipeline(out / "state", args.policy, args.task, STATE_SCALE, shipped)]
     if args.track in ("both", "images"):
-        lines += ["image track:", *pipeline(out / "images", args.policy, args.task, SCALES[args.scale])]
+        shipped = SHIPPED_IMAGE_SCAN if args.task == "pp" else None
+        lines += [
+            "image track:",
+            *pipeline(out / "images", args.policy, args.task, SCALES[args.scale], shipped),
+        ]
         if args.task == "pp":
             lines += shipped_image_bc(out / "images", out / "images" / "data" / "pp_base_panda")
     minutes = (time.time() - start) / 60
