@@ -62,17 +62,17 @@ def main() -> None:
     xy = cube_starts(results["task"], results["split"], results["seed"], rows)
     success = np.array([ok for *_, ok in rows], dtype=float)
     lo, hi = np.asarray(CUBE_REGION.low), np.asarray(CUBE_REGION.high)
-    summary: dict = {"eval_dir": str(args.eval_dir), "shots": args.shots, "episodes": len(rows)}
-    summary["by_axis"] = {}
+    by_axis = {}
     for axis, name in enumerate("xy"):
         edges = np.linspace(lo[axis], hi[axis], args.bins + 1)
         which = np.clip(np.digitize(xy[:, axis], edges) - 1, 0, args.bins - 1)
-        summary["by_axis"][name] = [
+        masks = [which == b for b in range(args.bins)]
+        by_axis[name] = [
             {"from_m": round(float(edges[b]), 3), "to_m": round(float(edges[b + 1]), 3),
-             "episodes": int((which == b).sum()),
-             "success": round(float(success[which == b].mean()), 4) if (which == b).any() else None}
-            for b in range(args.bins)
+             "episodes": int(m.sum()), "success": round(float(success[m].mean()), 4) if m.any() else None}
+            for b, m in enumerate(masks)
         ]  # fmt: skip
+    summary = {"eval_dir": str(args.eval_dir), "shots": args.shots, "episodes": len(rows), "by_axis": by_axis}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
     # Trials share their seeds across environments, so many episodes start at one position: one dot per
@@ -89,7 +89,7 @@ def main() -> None:
                  f"{success.mean():.1%} of {len(rows)} episodes")  # fmt: skip
     fig.tight_layout()
     fig.savefig(args.out.with_suffix(".png"), dpi=120)
-    print(json.dumps(summary["by_axis"]))
+    print(json.dumps(by_axis))
 
 
 if __name__ == "__main__":
