@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from safetensors.torch import load_file
 
 pytestmark = pytest.mark.slow
 
@@ -188,11 +189,12 @@ def test_accelerate_two_processes_train_and_resume(policy_type, collected_state,
                f"--dataset.root={collected_state}", f"--policy.type={type_name}", "--policy.obs_type=state",
                *([f"--policy.algorithm={algorithm}"] if algorithm else []),
                "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2", "--steps=2",
-               "--save_freq=2", "--batch_size=2", "--num_workers=0", f"--output_dir={train_dir}"],
-              cwd=tmp_path)  # fmt: skip
+               "--policy.ema_decay=0.99", "--save_freq=2", "--batch_size=2", "--num_workers=0",
+               f"--output_dir={train_dir}"], cwd=tmp_path)  # fmt: skip
     assert "Effective batch size: 2 x 2 = 4" in out
     last = train_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
     out = run([*launch, str(BIN / "lerobot-train"), f"--config_path={last}", "--resume=true", "--steps=4"],
               cwd=tmp_path)  # fmt: skip
     assert "Effective batch size: 2 x 2 = 4" in out
-    assert (train_dir / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
+    weights = load_file(train_dir / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors")
+    assert weights["ema.updates"].item() == 4  # lerobot-train updates the weights' EMA, and resumes it

@@ -133,3 +133,36 @@ def test_each_training_process_draws_its_own_demos(root: Path, monkeypatch: pyte
         policy = make_training_setup(config(), REPO, root, batch_size=2).policy
         draws[rank] = [policy._rng.integers(1 << 30) for _ in range(4)]
     assert draws["0"] != draws["1"]
+
+
+def test_ema_is_evaluated_and_the_trained_weights_are_resumed(root: Path, tmp_path: Path) -> None:
+    """ema_decay > 0: eval() runs the average, train() the trained weights; a checkpoint keeps both, whatever
+    mode it is saved in, and resumes its average."""
+    setup = make_training_setup(config(ema_decay=0.9), REPO, root, batch_size=4)
+    policy = setup.policy
+    optim = torch.optim.Adam(policy.get_optim_params(), lr=1e-3)
+    batch = next(setup.batches())
+    policy.train()
+    for _ in range(20):
+        loss, _ = policy.forward(batch)
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+        policy.update()  # as lerobot-train does after each optimiser step
+    name = "actor.action_head.position.weight"
+    trained = dict(policy.named_parameters())[name].detach().clone()
+    average = policy.ema.get_buffer(name.replace(".", "__")).clone()
+    assert policy.ema.updates.item() == 20 and not torch.allclose(trained, average)
+    policy.eval()
+    torch.testing.assert_close(dict(policy.named_parameters())[name], average)
+    policy.save_pretrained(tmp_path)  # in eval mode: must still save the trained weights as the weights
+    policy.train()
+    torch.testing.assert_close(dict(policy.named_parameters())[name], trained)
+    with pytest.raises(RuntimeError, match="swapped in"):
+        policy.eval()
+        policy.update()
+    loaded = ScanPolicy.from_pretrained(tmp_path)  # LeRobot puts it in eval mode: the average
+    torch.testing.assert_close(dict(loaded.named_parameters())[name], average)
+    assert loaded.ema.updates.item() == 20
+    loaded.train()  # resuming: the trained weights
+    torch.testing.assert_close(dict(loaded.named_parameters())[name], trained)

@@ -105,6 +105,9 @@ class DemoConditionedConfig(PreTrainedConfig):
             `optimizer_lr_backbone`); None = `lr`. Windows of correlated frames teach them slowly at `lr`.
         weight_decay: Adam weight decay.
         grad_clip_norm: gradient clipping norm.
+        ema_decay: decay of an exponential moving average of the weights that evaluation runs (``eval()``
+            swaps it in, ``train()`` back; checkpoints hold both), 0 = off (the paper). Against the
+            checkpoint-to-checkpoint swings of closed-loop success (docs/design.md).
     """
 
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -164,6 +167,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     vision_lr: float | None = None
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0
+    ema_decay: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -205,6 +209,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`vision_lr` must be > 0 (or None: `lr`). Got {self.vision_lr}.")
         if self.aux_state_weight > 0 and self.obs_type == "state":
             raise ValueError("`aux_state_weight` is for the image track: the state track sees the positions.")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"`ema_decay` must be in [0, 1) (0 = off). Got {self.ema_decay}.")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"`dropout` must be in [0, 1). Got {self.dropout}.")
         if self.n_obs_steps != 1:

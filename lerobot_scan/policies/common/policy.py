@@ -26,6 +26,7 @@ from . import card
 from .actor import ActorNet, HeadOutput, actor_losses
 from .config import DemoConditionedConfig
 from .demos import DemoBank, assign_demos, stack_demos, subsample_indices
+from .ema import WeightAverage
 from .readout import make_state_readout
 from .state import StateEncoder
 from .visual import VisualHead, random_shift
@@ -116,6 +117,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         self.config = config
+        self.ema: WeightAverage | None = None  # built on first use, once subclasses added their modules
         dataset_meta = kwargs.get("dataset_meta")
         self._exclude_own_episode = False
         if dataset_meta is not None:
@@ -198,6 +200,27 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             {"params": [p for n, p in named if not n.startswith(vision)]},
             {"params": [p for n, p in named if n.startswith(vision)], "lr": self.config.vision_lr},
         ]
+
+    def update(self) -> None:
+        """Called by ``lerobot-train`` after each optimiser step: folds the weights into their EMA."""
+        if self._weight_average() is not None:
+            self.ema.update()
+
+    def train(self, mode: bool = True) -> DemoConditionedPolicy:
+        """Eval mode runs the EMA of the weights (if ``ema_decay`` > 0), training mode the trained ones."""
+        super().train(mode)
+        if self.ema is not None and mode:
+            self.ema.swap_out()
+        elif self.ema is not None:
+            self.ema.swap_in()
+        return self
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        """A checkpoint holds the trained weights (resumed) and their EMA (evaluated), whatever the mode."""
+        if self.ema is None or state_dict is not None:
+            return super()._save_pretrained(save_directory, state_dict)
+        with self.ema.trained_weights():
+            super()._save_pretrained(save_directory)
 
     def reset(self):
         """Called at every environment reset: restarts the playout step counter (the demos are kept)."""
@@ -455,11 +478,18 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                 self.last_extras[task] = {"rows": rows, **extras}
         return self.actor.act(emb_p, emb_crp, batch[OBS_STATE], emb_task, self._step)
 
+    def _weight_average(self) -> WeightAverage | None:
+        """The EMA of the weights, built on first use (None when ``ema_decay`` is 0)."""
+        if self.ema is None and self.config.ema_decay > 0:
+            self.ema = WeightAverage(dict(self.named_parameters()), self.config.ema_decay)
+        return self.ema
+
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         """Load weights strictly: LeRobot's default (strict=False) only warns, which would silently run a
         randomly initialised module when the checkpoint does not match the config."""
         state = load_file(model_file, device=resolve_safetensors_device(map_location))
+        model._weight_average()  # its buffers are part of the checkpoint
         own = model.state_dict()
         missing, unexpected = sorted(own.keys() - state.keys()), sorted(state.keys() - own.keys())
         shapes = [
