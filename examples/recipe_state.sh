@@ -82,13 +82,15 @@ test_all() {
   # The paper's protocol on all 56 novel envs: K-shot with UR5e demos (different expert) and Panda demos
   # (same expert), and the swapped-demos control (each env conditioned on its reverse env's demos).
   # After `select`, the chosen checkpoint is tested and its step names the folders (test_<type>_<arm>_step<N>).
-  local type ckpt expert tag best step rel
+  local type ckpt expert tag best step chosen
   for type in $TYPES; do
     ckpt=$OUT/train_$type/checkpoints/last/pretrained_model tag=""
     best=$OUT/train_$type/val/best.json
     if [ -f "$best" ]; then
-      read -r step rel <<<"$(python3 -c "import json, sys; b = json.load(open(sys.argv[1])); print(b['step'], b['checkpoint'])" "$best")"
-      ckpt=$OUT/train_$type/$rel/pretrained_model tag=_step$step
+      chosen=$($BIN/python -c "import sys; from lerobot_scan.protocol.checkpoints import chosen_checkpoint as c
+print(*c(sys.argv[1]))" "$OUT/train_$type")  # fails if the selection skipped a checkpoint
+      read -r step ckpt <<<"$chosen"
+      ckpt=$ckpt/pretrained_model tag=_step$step
     fi
     for expert in $EXPERTS; do
       # shellcheck disable=SC2086

@@ -83,7 +83,9 @@ def test_train_then_eval(collected, tmp_path):
     assert "best step 2" in run(val, cwd=tmp_path)
     curve = json.loads((train_dir / "val" / "curve.json").read_text())
     assert [row["step"] for row in curve["rows"]] == [2] and curve["rows"][0]["states"] == 2 * 2 * 16
-    assert (train_dir / "val" / "curve.png").exists() and (train_dir / "val" / "best.json").exists()
+    assert (train_dir / "val" / "curve.png").exists()
+    best = json.loads((train_dir / "val" / "best.json").read_text())
+    assert best == {"step": 2, "checkpoint": "checkpoints/000002", "steps": [2]}
 
     # A shippable folder: no training-machine path left, loads and evaluates with demos given at eval time.
     shipped = tmp_path / "shipped"

@@ -94,3 +94,24 @@ def test_scan_table_reads_a_results_folder(tmp_path: Path) -> None:
     assert "88.04% ± 06.59%" in scan and "60.89 ± 14.70" in scan  # ours, then the paper's PP 1-shot
     assert json.loads((root / "table1.json").read_text())["rows"]
     assert main([str(tmp_path / "empty")]) == 2
+
+
+def test_chosen_checkpoint_refuses_a_selection_that_skipped_a_checkpoint(tmp_path: Path) -> None:
+    """best.json names the steps it chose among; a checkpoint finished after it (or an interrupted selection,
+    which writes none) must not pass for a choice (the layout lerobot-train writes)."""
+    from lerobot_scan.protocol.checkpoints import chosen_checkpoint
+
+    def finish(step: int) -> None:
+        state = tmp_path / "checkpoints" / f"{step:06d}" / "training_state"
+        state.mkdir(parents=True)
+        (state / "training_step.json").write_text(json.dumps({"step": step}))
+
+    with pytest.raises(FileNotFoundError, match="run scan-checkpoint-eval"):
+        chosen_checkpoint(tmp_path)
+    finish(1000), finish(2000)
+    write_json_atomic(tmp_path / "val" / "best.json",
+                      {"step": 1000, "checkpoint": "checkpoints/001000", "steps": [1000, 2000]})  # fmt: skip
+    assert chosen_checkpoint(tmp_path) == (1000, tmp_path / "checkpoints" / "001000")
+    finish(3000)
+    with pytest.raises(ValueError, match=r"not every finished checkpoint \[1000, 2000, 3000\]"):
+        chosen_checkpoint(tmp_path)

@@ -6,7 +6,8 @@ Each checkpoint ``<train-dir>/checkpoints/<step>`` is evaluated K-shot (`FewShot
 measures fitting, and a subset of novel environments, which measures generalisation. Results go to
 ``<train-dir>/val/<step>/<set>/`` (resumable like `scan-fewshot-eval`), the curve (success and stage success
 vs training states) to ``<train-dir>/val/curve.json`` and ``curve.png``, and the best checkpoint by the first
-set's success (ties: its stage success, then the other sets') to ``best.json``. ``--watch`` keeps evaluating
+set's success (ties: its stage success, then the other sets') to ``best.json`` with the steps it chose
+from, written only when every finished checkpoint has been evaluated. ``--watch`` keeps evaluating
 new checkpoints while the training runs, until the one of ``--until-step`` is done.
 
     scan-checkpoint-eval --train-dir outputs/train_scan --set novel=data/pp_novel_ur5e:3,7,18,22 \\
@@ -45,6 +46,22 @@ def finished_checkpoints(train_dir: Path) -> list[tuple[int, Path]]:
         if (path / "training_state" / "training_step.json").exists():
             found.append((int(path.name), path / "pretrained_model"))
     return found
+
+
+def chosen_checkpoint(train_dir: Path) -> tuple[int, Path]:
+    """(step, checkpoint folder) that ``best.json`` chose; raises if it did not choose among every finished
+    checkpoint (a selection interrupted, or older than the last checkpoints)."""
+    path = Path(train_dir) / "val" / "best.json"
+    if not path.exists():
+        raise FileNotFoundError(f"No {path}: run scan-checkpoint-eval on {train_dir} first.")
+    best = json.loads(path.read_text())
+    done = [step for step, _ in finished_checkpoints(Path(train_dir))]
+    if not set(done) <= set(best.get("steps", [])):
+        raise ValueError(
+            f"{path} chose among steps {best.get('steps', '(not recorded)')}, not every finished "
+            f"checkpoint {done}: rerun scan-checkpoint-eval."
+        )
+    return int(best["step"]), Path(train_dir) / best["checkpoint"]
 
 
 def states_per_step(checkpoint: Path) -> int:
@@ -143,9 +160,6 @@ def main(argv: list[str] | None = None) -> int:
                                                    for n, r, e in args.set},
                        "rows": ordered, "best_step": best["step"]}  # fmt: skip
             write_json_atomic(curve_path, payload)
-            write_json_atomic(
-                val / "best.json", {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}"}
-            )
             plot_curve(
                 ordered,
                 val / "curve.png",
@@ -162,6 +176,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 1
     best = best_row([rows[s] for s in sorted(rows)], names)
+    # Written once every finished checkpoint is evaluated, naming them: an interrupted selection leaves none.
+    write_json_atomic(
+        val / "best.json",
+        {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}", "steps": sorted(rows)},
+    )
     print(f"[scan-checkpoint-eval] best step {best['step']}; curve: {curve_path}")
     return 0
 
