@@ -3,7 +3,8 @@
 Reads ``<results-dir>/<task>/test_<type>_<expert>[_swapped]/results.json`` (the layout
 ``examples/recipe_state.sh test`` writes; task ``pp`` or ``ppp``; expert ``ur5e`` = different expert,
 ``panda`` = same expert (trained and tested with Panda demos), ``ur5e2panda`` = trained with UR5e demos and
-tested with Panda demos, not a setting of the paper) and writes ``table1.md`` and ``table1.json`` into
+tested with Panda demos, not a setting of the paper; ``panda_ema`` / ``ur5e_ema``: the same settings with
+the EMA of the weights, ``--policy.ema_decay``, evaluated) and writes ``table1.md`` and ``table1.json`` into
 ``<results-dir>``: success mean ± std over environments for K = 1 and 5, the swapped-demos control and the
 success by target slot. Missing runs are left blank, so the table can be built while evaluations are still
 running.
@@ -23,7 +24,13 @@ from lerobot_scan.protocol.report import format_mean_std, write_json_atomic
 
 TYPES = ("bc", "metabc", "taskemb", "tanet", "scan")
 NAMES = {"bc": "BC", "metabc": "meta-BC", "taskemb": "TaskEmb", "tanet": "TANet", "scan": "SCAN"}
-EXPERTS = {"panda": "same", "ur5e": "differ", "ur5e2panda": "differ, Panda demos at test"}
+EXPERTS = {
+    "panda": "same",
+    "panda_ema": "same, EMA",
+    "ur5e": "differ",
+    "ur5e_ema": "differ, EMA",
+    "ur5e2panda": "differ, Panda demos at test",
+}
 # Table 1 of the paper without fine-tuning (meta-BC adapts by construction): (PP 1, PP 5, PPP 1, PPP 5).
 PAPER: dict[tuple[str, str], tuple[str, str, str, str]] = {
     ("same", "bc"): ("01.70 ± 03.31", "01.70 ± 03.31", "03.30 ± 04.04", "03.30 ± 04.04"),
@@ -63,7 +70,7 @@ def collect_rows(root: Path) -> list[dict[str, Any]]:
                 swapped = _load(swapped_run / "results.json") or {}
                 if "5" in swapped.get("shots", {}):
                     row["cells"][f"{task}_k5_swapped"] = _summary_cell(swapped["shots"]["5"], swapped_run)
-            row["paper"] = PAPER.get((setting, method))
+            row["paper"] = PAPER.get((setting.removesuffix(", EMA"), method))
             if row["cells"]:
                 rows.append(row)
     return rows
@@ -97,7 +104,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         "environments whose target is in the front / rear slot; NxT: environments x trials. Swapped demos: "
         "each environment conditioned on its reverse environment's demos (same scene, other target), "
         "which a demo-reading policy must fail. Same: trained and tested with the agent's own (Panda) demos; "
-        "differ: trained and tested with UR5e demos.\n"
+        "differ: trained and tested with UR5e demos; EMA: the exponential moving average of the trained "
+        "weights evaluated (`--policy.ema_decay`).\n"
     )
     return header + "\n".join(lines) + "\n" + note
 
