@@ -4,6 +4,7 @@ the encoder's normalisation and appearance noise, demos as environment-state seq
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -166,3 +167,7 @@ def test_ema_is_evaluated_and_the_trained_weights_are_resumed(root: Path, tmp_pa
     assert loaded.ema.updates.item() == 20
     loaded.train()  # resuming: the trained weights
     torch.testing.assert_close(dict(loaded.named_parameters())[name], trained)
+    # ema_decay=0 (scan-fewshot-eval --trained-weights): the trained weights, evaluated, the average dropped.
+    plain = ScanPolicy.from_pretrained(tmp_path, config=replace(loaded.config, ema_decay=0.0))
+    assert plain.ema is None and not plain.training
+    torch.testing.assert_close(dict(plain.named_parameters())[name], trained)

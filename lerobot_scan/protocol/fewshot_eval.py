@@ -63,6 +63,7 @@ class FewShotRun:
     device: str = "cpu"
     workers: int = 1  # parallel lerobot-eval processes over disjoint environment subsets
     render_size: int = 256  # side of the rollout videos' frames
+    trained_weights: bool = False  # an EMA checkpoint's trained weights instead of their average (ablation)
 
     def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The `lerobot-eval` command line of one K-shot run over ``env_indices`` (default: the run's)."""
@@ -88,6 +89,8 @@ class FewShotRun:
         ]
         if self.demo_repo_id:
             cmd.append(f"--policy.demo_repo_id={self.demo_repo_id}")
+        if self.trained_weights:
+            cmd.append("--policy.ema_decay=0")  # loads without the average (DemoConditionedPolicy)
         if env_indices is not None:
             cmd.append(f"--env.env_indices=[{','.join(map(str, env_indices))}]")
         return cmd
@@ -191,6 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu")
     p.add_argument("--swap-demos", action="store_true", help="condition each env on its reverse env's demos")
     p.add_argument(
+        "--trained-weights",
+        action="store_true",
+        help="evaluate the trained weights of a checkpoint trained with --policy.ema_decay, not their EMA",
+    )
+    p.add_argument(
         "--render-size",
         type=int,
         default=256,
@@ -222,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         "episodes_per_env": args.episodes_per_env,
         "seed": args.seed,
         "swapped_demos": args.swap_demos,
+        "trained_weights": args.trained_weights,
         "shots": {},
     }
     run = FewShotRun(
@@ -238,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         device=args.device,
         workers=max(1, args.workers),
         render_size=args.render_size,
+        trained_weights=args.trained_weights,
     )
     for shots in args.shots:
         summary = summarize_eval_info(run.run(shots, args.output_dir / f"k{shots}"), NUM_STAGES[args.task])

@@ -489,7 +489,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         """Load weights strictly: LeRobot's default (strict=False) only warns, which would silently run a
         randomly initialised module when the checkpoint does not match the config."""
         state = load_file(model_file, device=resolve_safetensors_device(map_location))
-        model._weight_average()  # its buffers are part of the checkpoint
+        if model._weight_average() is None:  # ema_decay=0 on an EMA checkpoint: its trained weights
+            state = {k: v for k, v in state.items() if not k.startswith("ema.")}
         own = model.state_dict()
         missing, unexpected = sorted(own.keys() - state.keys()), sorted(state.keys() - own.keys())
         shapes = [
