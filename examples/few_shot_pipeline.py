@@ -13,7 +13,8 @@ Two tracks run by default (`--track both`):
 
 - **state** (`observation.environment_state`, no images): a policy that imitates, trained in a few minutes
   on 2 CPU cores, evaluated on novel environments next to the swap control (demos of the reverse
-  environment: a policy that reads its demos must then fail), and the shipped checkpoint
+  environment: a policy that reads its demos must then fail) and its trained weights without their EMA
+  (`--trained-weights`; the EMA is what the policy evaluates), and the shipped checkpoint
   `checkpoints/scan_pp_state` evaluated the same way.
 - **images** (the paper's inputs): the tiny embedded pipeline, which proves every stage works in minutes
   and is far too small to learn the task, the shipped image SCAN `checkpoints/scan_pp_image` on the same
@@ -73,7 +74,8 @@ SCALES = {
 STATE_SCALE = Scale(
     "all", 4, NOVEL_REVERSE_PAIRS, 6, 1500, 8, 25, 5, (5,),
     collect_flags=("--action-noise=0.01", "--gripper-flip=0.01"),
-    policy_flags=("--policy.obs_type=state",),
+    # The EMA of the weights is evaluated: the trained weights swing from checkpoint to checkpoint.
+    policy_flags=("--policy.obs_type=state", "--policy.ema_decay=0.999"),
     obs_type="state",
 )  # fmt: skip
 SHIPPED_STATE_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
@@ -210,6 +212,8 @@ def pipeline(out: Path, policy: str, task: str, scale: Scale, shipped: Path | No
     lines = []
     for name, path in runs.items():
         controls = {"": ()} if scale.obs_type != "state" else {"": (), "_swapped": ("--swap-demos",)}
+        if name == policy and any(f.startswith("--policy.ema_decay=") for f in scale.policy_flags):
+            controls["_trained_weights"] = ("--trained-weights",)  # the same run without its EMA
         for suffix, flags in controls.items():
             eval_dir = fewshot_eval(out, name + suffix, path, task, novel_demos, scale, *flags)
             results = json.loads((eval_dir / "results.json").read_text())
