@@ -7,7 +7,8 @@
 # Knobs: TASK=pp|ppp, TYPES="scan bc ..." (policy types), STEPS, OUT, DATA; for test: TRIALS (per novel
 # env, paper: 20), SHOTS ("5 1"), EXPERTS ("ur5e panda"), SWAP (1 = run the swapped-demos control), WORKERS;
 # DEMOS=ur5e|panda: the training demos' arm (ur5e: different expert, the default; panda: same expert, then
-# put OUT elsewhere, e.g. OUT=outputs/state_track/pp_same EXPERTS=panda).
+# put OUT elsewhere, e.g. OUT=outputs/state_track/pp_same EXPERTS=panda); EMA: decay of the weights' moving
+# average that evaluation runs (0.999; EMA=0 evaluates the trained weights, as the runs before it did).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
@@ -22,6 +23,7 @@ EXPERTS=${EXPERTS-"ur5e panda"}  # EXPERTS="" runs no K-shot test (e.g. only the
 SWAP=${SWAP:-1}
 WORKERS=${WORKERS:-2}
 EXTRA=${EXTRA:-}  # extra lerobot-train flags, e.g. "--policy.appearance_noise=0"
+EMA=${EMA:-0.999}  # the trained weights swing from checkpoint to checkpoint; their average does far less
 TYPES=${TYPES:-"scan bc taskemb tanet metabc"}
 DEMOS=${DEMOS:-ur5e}
 GYM_ID=$([ "$TASK" = ppp ] && echo ScanPickPlacePush-v0 || echo ScanPickPlace-v0)
@@ -59,7 +61,7 @@ train() {
     else
       # shellcheck disable=SC2046
       $BIN/lerobot-train --policy.type=$type --policy.obs_type=state --policy.device=cpu \
-        --policy.push_to_hub=false $(policy_args "$type") $EXTRA \
+        --policy.push_to_hub=false --policy.ema_decay="$EMA" $(policy_args "$type") $EXTRA \
         --policy.demo_root=$DATA/${TASK}_base_$DEMOS --policy.demo_repo_id=local/scan_${TASK}_base_${DEMOS}_state \
         --dataset.repo_id=local/scan_${TASK}_base_panda_dart_state --dataset.root=$DATA/${TASK}_base_panda_dart \
         --batch_size=8 --num_workers=0 --steps="$STEPS" --save_freq=1000 --log_freq=100 --seed=1 \

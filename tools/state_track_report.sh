@@ -15,7 +15,14 @@ for n in scan_ur5e scan_ur5e_swapped bc_ur5e taskemb_ur5e taskemb_ur5e_swapped; 
 link ppp_final/test_tanet_ur5e_step3000 ppp/test_tanet_ur5e            # checkpoints chosen on base envs
 link ppp_final/test_tanet_ur5e_step3000_swapped ppp/test_tanet_ur5e_swapped
 link ppp_final/test_metabc_ur5e_step1000 ppp/test_metabc_ur5e
-link ppp_same/test_scan_panda_step4000 ppp/test_scan_panda              # same expert, chosen on base envs
+# same expert, each at its checkpoint chosen on base envs; then the same with the EMA of the weights
+for n in scan_panda_step4000 tanet_panda_step3000 taskemb_panda_step4000 metabc_panda_step1000; do
+  link ppp_same/test_$n ppp/test_${n%_step*}
+done
+for n in scan_panda_step4000 tanet_panda_step4000 taskemb_panda_step4000 metabc_panda_step4000; do
+  link ppp_same_ema/test_$n ppp/test_${n%_step*}_ema
+done
+link ppp_same_ema/test_scan_panda_step4000_swapped ppp/test_scan_panda_ema_swapped
 for v in scan_env0 tanet_env0; do link visualize/$v pp/visualize_$v; done
 .venv/bin/scan-report $T --out results/state_track/report.html --rollouts 1
 "$(command -v chromium || command -v chromium-browser)" --headless --no-sandbox --disable-gpu \
