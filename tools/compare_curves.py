@@ -24,6 +24,9 @@ def main() -> None:
     p.add_argument("--labels", nargs="+", help="one per run (default: the folder names)")
     p.add_argument("--set", default=None, help="validation set to plot (default: each curve's first)")
     p.add_argument("--success-only", action="store_true", help="leave the first-stage curves out")
+    p.add_argument(
+        "--paired", action="store_true", help="runs come in pairs (e.g. without, with EMA): one colour each"
+    )
     p.add_argument("--out", type=Path, required=True, help="writes OUT.png and OUT.json")
     args = p.parse_args()
     labels = args.labels or [str(run) for run in args.runs]
@@ -42,10 +45,11 @@ def main() -> None:
         steps = [r["step"] for r in rows]
         success = [100 * r["sets"][name]["success_mean"] for r in rows]
         first = [100 * r["sets"][name]["stage_success_mean"][0] for r in rows]
+        colour, style = (f"C{i // 2}", "o:" if i % 2 == 0 else "o-") if args.paired else (f"C{i}", "o-")
         name_success = label if args.success_only else f"{label}: success"
-        ax.plot(steps, success, "o-", color=f"C{i}", label=name_success)
+        ax.plot(steps, success, style, color=colour, label=name_success)
         if not args.success_only:
-            ax.plot(steps, first, "x--", color=f"C{i}", alpha=0.6, label=f"{label}: first stage")
+            ax.plot(steps, first, "x--", color=colour, alpha=0.6, label=f"{label}: first stage")
         record[label] = {"run": str(run), "set": name, "episodes_per_env": curve["episodes_per_env"],
                          "env_indices": curve["sets"][name]["env_indices"], "steps": steps,
                          "success": success, "first_stage": first}  # fmt: skip
