@@ -17,6 +17,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 from gym_scan import collect  # noqa: E402
 from lerobot_scan.policies.scan.configuration_scan import ScanConfig  # noqa: E402
 from lerobot_scan.policies.scan.modeling_scan import ScanPolicy  # noqa: E402
+from lerobot_scan.protocol.export import export  # noqa: E402
 from lerobot_scan.training import make_training_setup  # noqa: E402
 
 REPO = "local/state"
@@ -171,3 +172,8 @@ def test_ema_is_evaluated_and_the_trained_weights_are_resumed(root: Path, tmp_pa
     plain = ScanPolicy.from_pretrained(tmp_path, config=replace(loaded.config, ema_decay=0.0))
     assert plain.ema is None and not plain.training
     torch.testing.assert_close(dict(plain.named_parameters())[name], trained)
+    # scan-export bakes the average in: the exported folder evaluates it without any EMA machinery.
+    shipped = export(tmp_path, tmp_path / "shipped", {})
+    baked = ScanPolicy.from_pretrained(shipped)
+    assert baked.config.ema_decay == 0 and baked.ema is None
+    torch.testing.assert_close(dict(baked.named_parameters())[name], average)

@@ -3,9 +3,11 @@
 The folder keeps what `from_pretrained` and `lerobot-eval --policy.path=...` read (config.json,
 model.safetensors, the processor files) and drops what ties it to the training machine: `train_config.json`
 (dataset paths, output dir) and the training demo dataset in config.json (`demo_root`, `demo_repo_id`:
-demonstrations are given at evaluation, `--policy.demo_root=...`). A model card README.md states the training
-data, command and meta-test result given with ``--card-json``, the measured meta-test from a
-``scan-fewshot-eval`` results.json with ``--results``; ``--push-to-hub ORG/NAME`` uploads the folder.
+demonstrations are given at evaluation, `--policy.demo_root=...`). A checkpoint trained with
+``--policy.ema_decay`` is exported with the EMA of its weights as the weights (what it evaluates). A model
+card README.md states the training data, command and meta-test result given with ``--card-json``, the
+measured meta-test from a ``scan-fewshot-eval`` results.json with ``--results``; ``--push-to-hub ORG/NAME``
+uploads the folder.
 
     scan-export outputs/recipe_pp/train/checkpoints/003500/pretrained_model checkpoints/scan_pp_cpu \\
         --card-json results/recipe_pp/card.json --results results/recipe_pp/test/results.json
@@ -20,7 +22,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from safetensors.torch import load_file, save_file
+
 from lerobot_scan.policies.common import card as card_sections
+from lerobot_scan.policies.common import ema
 
 KEPT = ("config.json", "model.safetensors")
 
@@ -64,6 +69,10 @@ def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] |
             shutil.copy2(path, partial / path.name)
     config = json.loads((partial / "config.json").read_text())
     config["demo_root"] = config["demo_repo_id"] = None
+    if config.get("ema_decay", 0) > 0:  # the averaged weights are the policy: bake them in
+        weights = partial / "model.safetensors"
+        save_file(ema.bake(load_file(weights)), weights, metadata={"format": "pt"})
+        config["ema_decay"] = 0.0
     (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
     (partial / "README.md").write_text(model_card(config, card, results))
     shutil.rmtree(dst, ignore_errors=True)

@@ -83,5 +83,17 @@ class WeightAverage(nn.Module):
                 self.swap_in()
 
 
+def bake(state: dict[str, Tensor]) -> dict[str, Tensor]:
+    """A checkpoint's state dict with the average as the weights and no ``ema.*`` buffers: what a policy
+    exported for use (``scan-export``) needs, at half the size; it no longer resumes the training."""
+    prefix = "ema."
+    baked = {k: v for k, v in state.items() if not k.startswith(prefix)}
+    for name in baked:
+        average = state.get(prefix + _buffer(name))
+        if average is not None:
+            baked[name] = average
+    return baked
+
+
 def _buffer(name: str) -> str:
     return name.replace(".", "__")
