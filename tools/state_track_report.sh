@@ -23,6 +23,9 @@ for n in scan_panda_step4000 tanet_panda_step4000 taskemb_panda_step4000 metabc_
   link ppp_same_ema/test_$n ppp/test_${n%_step*}_ema
 done
 link ppp_same_ema/test_scan_panda_step4000_swapped ppp/test_scan_panda_ema_swapped
+for n in scan_ur5e_step6000 scan_ur5e_step6000_swapped tanet_ur5e_step4000 tanet_ur5e_step4000_swapped; do
+  link ppp_ema/test_$n ppp/test_$(echo $n | sed 's/_step[0-9]*/_ema/')        # UR5e demos, EMA
+done
 for v in scan_env0 tanet_env0; do link visualize/$v pp/visualize_$v; done
 .venv/bin/scan-report $T --out results/state_track/report.html --rollouts 1
 "$(command -v chromium || command -v chromium-browser)" --headless --no-sandbox --disable-gpu \
