@@ -92,6 +92,9 @@ def test_scan_table_reads_a_results_folder(tmp_path: Path) -> None:
     table = (root / "table1.md").read_text()
     scan = next(line for line in table.splitlines() if line.startswith("| differ | SCAN |"))
     assert "88.04% ± 06.59%" in scan and "60.89 ± 14.70" in scan  # ours, then the paper's PP 1-shot
+    tanet = next(line for line in table.splitlines() if line.startswith("| differ | TANet |"))
+    assert "63.12% ± 10.20% (f/r 70/57; 56x20)" in tanet  # K = 5 from pp/test_tanet_ur5e_t20: more trials
+    assert "78.21% ± 18.24%" in tanet  # K = 1 only in pp/test_tanet_ur5e
     ema = next(line for line in table.splitlines() if line.startswith("| same, EMA | SCAN |"))
     assert "91.07% ± 16.05%" in ema and "47.86 ± 13.69" in ema  # its own row, the paper's same-expert numbers
     assert json.loads((root / "table1.json").read_text())["rows"]

@@ -1,6 +1,7 @@
 """`scan-table`: the paper's Table 1 from `scan-fewshot-eval` results, with the paper's numbers beside ours.
 
-Reads ``<results-dir>/<task>/test_<type>_<expert>[_swapped]/results.json`` (the layout
+Reads ``<results-dir>/<task>/test_<type>_<expert>[_swapped]/results.json`` and, for more trials of the same
+checkpoint, ``test_<type>_<expert>_t<N>/`` (each cell takes the run with the most episodes; the layout
 ``examples/recipe_state.sh test`` writes; task ``pp`` or ``ppp``; expert ``ur5e`` = different expert,
 ``panda`` = same expert (trained and tested with Panda demos), ``ur5e2panda`` = trained with UR5e demos and
 tested with Panda demos, not a setting of the paper; ``panda_ema`` / ``ur5e_ema``: the same settings with
@@ -49,6 +50,10 @@ def _load(path: Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def _shots(run: Path) -> dict[str, Any]:
+    return (_load(run / "results.json") or {}).get("shots", {})
+
+
 def _summary_cell(summary: dict[str, Any], run: Path) -> dict[str, Any]:
     keys = ("success_mean", "success_std", "n_envs", "n_episodes")
     return {**{k: summary[k] for k in keys}, "by_slot": summary.get("success_by_slot"), "run": str(run)}
@@ -62,10 +67,14 @@ def collect_rows(root: Path) -> list[dict[str, Any]]:
             row: dict[str, Any] = {"setting": setting, "method": method, "cells": {}}
             for task in ("pp", "ppp"):
                 run = root / task / f"test_{method}_{expert}"
-                results = _load(run / "results.json") or {}
+                # More trials of the same checkpoint (`..._t<N>`, N per env): each cell takes its largest run.
+                runs = [run, *sorted(run.parent.glob(f"{run.name}_t[0-9]*"))]
                 for shots in ("1", "5"):
-                    if shots in results.get("shots", {}):
-                        row["cells"][f"{task}_k{shots}"] = _summary_cell(results["shots"][shots], run)
+                    found = [(r, _shots(r).get(shots)) for r in runs]
+                    found = [(r, summary) for r, summary in found if summary]
+                    if found:
+                        best, summary = max(found, key=lambda item: item[1]["n_episodes"])
+                        row["cells"][f"{task}_k{shots}"] = _summary_cell(summary, best)
                 swapped_run = run.with_name(run.name + "_swapped")
                 swapped = _load(swapped_run / "results.json") or {}
                 if "5" in swapped.get("shots", {}):
