@@ -11,6 +11,7 @@ for n in scan_ur5e scan_ur5e_swapped bc_ur5e taskemb_ur5e taskemb_ur5e_swapped t
 link pp_final/test_scan_panda pp/test_scan_ur5e2panda   # UR5e-trained, Panda demos at test
 link pp_final/test_tanet_panda pp/test_tanet_ur5e2panda
 for n in scan tanet taskemb metabc; do link pp_same/test_${n}_panda pp/test_${n}_panda; done  # same expert: Panda demos
+for n in taskemb tanet metabc; do link pp_final/test_${n}_ur5e_step3000 pp/test_${n}_ur5e_t20; done  # 20 trials
 for n in scan_ur5e scan_ur5e_swapped bc_ur5e taskemb_ur5e taskemb_ur5e_swapped; do link ppp_final/test_$n ppp/test_$n; done
 link ppp_final/test_tanet_ur5e_step3000 ppp/test_tanet_ur5e            # checkpoints chosen on base envs
 link ppp_final/test_tanet_ur5e_step3000_swapped ppp/test_tanet_ur5e_swapped
