@@ -67,6 +67,9 @@ def test_train_then_eval(collected, tmp_path):
     assert summary["n_envs"] == 1 and summary["n_episodes"] == 2 and 0.0 <= summary["success_mean"] <= 1.0
     assert len(summary["stage_success_mean"]) == 2 and (fewshot_dir / "results.png").stat().st_size > 0
     assert "reusing" in run(fewshot, cwd=tmp_path) and "K=1: success" in out  # a rerun reuses finished K
+    more = [a.replace("--episodes-per-env=2", "--episodes-per-env=3") for a in fewshot]  # not a 2-trial run
+    proc = subprocess.run(more, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=600)
+    assert proc.returncode != 0 and "holds 2 episodes, not 3" in proc.stderr
 
     # Two lerobot-eval workers over disjoint envs, merged; and the swap control (env 7 is env 0 reversed).
     swap_dir = tmp_path / "swap"

@@ -98,14 +98,21 @@ class FewShotRun:
     def run(self, shots: int, output_dir: Path) -> dict[str, Any]:
         """Run (or reuse, if `output_dir/eval_info.json` exists) the K-shot evaluation; return eval_info."""
         info_path = output_dir / "eval_info.json"
-        if info_path.exists():
-            print(f"[scan-fewshot-eval] K={shots}: reusing {info_path}")
-            return json.loads(info_path.read_text())
-        partial = output_dir.with_name(output_dir.name + ".partial")
-        shutil.rmtree(partial, ignore_errors=True)
         indices = (
             self.env_indices if self.env_indices is not None else list(range(len(ENVIRONMENTS[self.split])))
         )
+        if info_path.exists():
+            info = json.loads(info_path.read_text())
+            found, expected = info["overall"]["n_episodes"], len(indices) * self.episodes_per_env
+            if found != expected:  # e.g. rerun with more trials into the folder of a smaller run
+                raise ValueError(
+                    f"{info_path} holds {found} episodes, not {expected} ({len(indices)} environments x "
+                    f"{self.episodes_per_env} trials): give another --output-dir, or delete it to rerun."
+                )
+            print(f"[scan-fewshot-eval] K={shots}: reusing {info_path}")
+            return info
+        partial = output_dir.with_name(output_dir.name + ".partial")
+        shutil.rmtree(partial, ignore_errors=True)
         chunks = [indices[i :: self.workers] for i in range(min(self.workers, len(indices)))]
         if len(chunks) == 1:
             cmds = [(self.command(shots, partial), partial)]
@@ -250,7 +257,12 @@ def main(argv: list[str] | None = None) -> int:
         trained_weights=args.trained_weights,
     )
     for shots in args.shots:
-        summary = summarize_eval_info(run.run(shots, args.output_dir / f"k{shots}"), NUM_STAGES[args.task])
+        try:
+            info = run.run(shots, args.output_dir / f"k{shots}")
+        except ValueError as e:
+            print(f"scan-fewshot-eval: error: {e}", file=sys.stderr)
+            return 2
+        summary = summarize_eval_info(info, NUM_STAGES[args.task])
         summary["success_by_slot"] = by_slot(summary, args.split)
         results["shots"][str(shots)] = summary
         stages = ", ".join(f"{100 * s:.1f}%" for s in summary["stage_success_mean"])
