@@ -59,9 +59,9 @@ validate() {
 test_best() {
   # Rung (c): all 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and
   # K = 1 at CONTROL_TRIALS per env. BATCH trials of an env step together (the same trial seeds).
-  local ckpt  # the checkpoint `validate` chose (an error if it skipped one)
-  ckpt=$($BIN/python -c "import sys; from lerobot_scan.protocol.checkpoints import chosen_checkpoint as c
-print(c(sys.argv[1])[1])" "$OUT/train")/pretrained_model
+  local ckpt chosen  # the checkpoint `validate` chose (an error if it skipped one)
+  chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train" --chosen)
+  ckpt=${chosen#* }/pretrained_model
   local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --demo-root $DATA/pp_novel_ur5e --env-indices all \
     --workers 2 --batch-size $BATCH --render-size 64"
   $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_ur5e

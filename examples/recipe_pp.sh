@@ -67,9 +67,9 @@ validate() {
 
 test_best() {
   # Meta-test of the chosen checkpoint on all 56 novel envs (trial seeds 1000+, apart from validation's).
-  local ckpt  # the checkpoint `validate` chose (an error if it skipped one)
-  ckpt=$($BIN/python -c "import sys; from lerobot_scan.protocol.checkpoints import chosen_checkpoint as c
-print(c(sys.argv[1])[1])" "$OUT/${RUN:-train}")/pretrained_model
+  local ckpt chosen  # the checkpoint `validate` chose (an error if it skipped one)
+  chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/${RUN:-train}" --chosen)
+  ckpt=${chosen#* }/pretrained_model
   $BIN/scan-fewshot-eval --policy-path "$ckpt" --task ScanPickPlace-v0 --demo-root $DATA/pp_novel_ur5e \
     --shots 5 1 --env-indices all --episodes-per-env 5 --workers 2 --output-dir $OUT/test
   $BIN/scan-fewshot-eval --policy-path "$ckpt" --task ScanPickPlace-v0 --demo-root $DATA/pp_novel_ur5e \

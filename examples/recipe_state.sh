@@ -89,8 +89,7 @@ test_all() {
     ckpt=$OUT/train_$type/checkpoints/last/pretrained_model tag=""
     best=$OUT/train_$type/val/best.json
     if [ -f "$best" ]; then
-      chosen=$($BIN/python -c "import sys; from lerobot_scan.protocol.checkpoints import chosen_checkpoint as c
-print(*c(sys.argv[1]))" "$OUT/train_$type")  # fails if the selection skipped a checkpoint
+      chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train_$type" --chosen)  # fails if it skipped one
       read -r step ckpt <<<"$chosen"
       ckpt=$ckpt/pretrained_model tag=_step$step
     fi

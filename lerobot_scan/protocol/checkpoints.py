@@ -51,17 +51,18 @@ def finished_checkpoints(train_dir: Path) -> list[tuple[int, Path]]:
 def chosen_checkpoint(train_dir: Path) -> tuple[int, Path]:
     """(step, checkpoint folder) that ``best.json`` chose; raises if it did not choose among every finished
     checkpoint (a selection interrupted, or older than the last checkpoints)."""
-    path = Path(train_dir) / "val" / "best.json"
+    train_dir = Path(train_dir)
+    path = train_dir / "val" / "best.json"
     if not path.exists():
         raise FileNotFoundError(f"No {path}: run scan-checkpoint-eval on {train_dir} first.")
     best = json.loads(path.read_text())
-    done = [step for step, _ in finished_checkpoints(Path(train_dir))]
+    done = [step for step, _ in finished_checkpoints(train_dir)]
     if not set(done) <= set(best.get("steps", [])):
         raise ValueError(
             f"{path} chose among steps {best.get('steps', '(not recorded)')}, not every finished "
             f"checkpoint {done}: rerun scan-checkpoint-eval."
         )
-    return int(best["step"]), Path(train_dir) / best["checkpoint"]
+    return int(best["step"]), train_dir / best["checkpoint"]
 
 
 def states_per_step(checkpoint: Path) -> int:
@@ -130,8 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="scan-checkpoint-eval", description=__doc__.splitlines()[0])
     p.add_argument("--train-dir", required=True, type=Path, help="lerobot-train --output_dir")
     p.add_argument("--task", default="ScanPickPlace-v0", choices=sorted(NUM_STAGES))
-    p.add_argument("--set", action="append", type=parse_set, required=True,
+    p.add_argument("--set", action="append", type=parse_set,
                    help="name=DEMO_ROOT:ENV_INDICES; the first set chooses the best checkpoint")  # fmt: skip
+    p.add_argument("--chosen", action="store_true",
+                   help="print a finished selection's 'STEP CHECKPOINT' (no evaluation)")  # fmt: skip
     p.add_argument("--shots", type=int, default=5)
     p.add_argument("--episodes-per-env", type=int, default=2)
     p.add_argument("--seed", type=int, default=2000, help="trial seeds (keep them apart from the test's)")
@@ -143,7 +146,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.chosen:  # for the recipes' test steps
+        try:
+            step, checkpoint = chosen_checkpoint(args.train_dir)
+        except (OSError, ValueError) as e:
+            print(f"scan-checkpoint-eval: error: {e}", file=sys.stderr)
+            return 2
+        print(step, checkpoint)
+        return 0
+    if not args.set:
+        parser.error("--set is required (unless --chosen)")
     names = [name for name, _, _ in args.set]
     val = args.train_dir / "val"
     curve_path = val / "curve.json"

@@ -76,9 +76,8 @@ def collect_rows(root: Path) -> list[dict[str, Any]]:
                         best, summary = max(found, key=lambda item: item[1]["n_episodes"])
                         row["cells"][f"{task}_k{shots}"] = _summary_cell(summary, best)
                 swapped_run = run.with_name(run.name + "_swapped")
-                swapped = _load(swapped_run / "results.json") or {}
-                if "5" in swapped.get("shots", {}):
-                    row["cells"][f"{task}_k5_swapped"] = _summary_cell(swapped["shots"]["5"], swapped_run)
+                if swapped := _shots(swapped_run).get("5"):
+                    row["cells"][f"{task}_k5_swapped"] = _summary_cell(swapped, swapped_run)
             row["paper"] = PAPER.get((setting.removesuffix(", EMA"), method))
             if row["cells"]:
                 rows.append(row)

@@ -15,6 +15,8 @@ from contextlib import contextmanager
 import torch
 from torch import Tensor, nn
 
+PREFIX = "ema."  # the average's keys in a policy's state dict (``DemoConditionedPolicy.ema``)
+
 
 class WeightAverage(nn.Module):
     """EMA of a set of named parameters, with the warm-up ``min(decay, (1 + n) / (10 + n))`` after n updates
@@ -86,10 +88,9 @@ class WeightAverage(nn.Module):
 def bake(state: dict[str, Tensor]) -> dict[str, Tensor]:
     """A checkpoint's state dict with the average as the weights and no ``ema.*`` buffers: what a policy
     exported for use (``scan-export``) needs, at half the size; it no longer resumes the training."""
-    prefix = "ema."
-    baked = {k: v for k, v in state.items() if not k.startswith(prefix)}
+    baked = {k: v for k, v in state.items() if not k.startswith(PREFIX)}
     for name in baked:
-        average = state.get(prefix + _buffer(name))
+        average = state.get(PREFIX + _buffer(name))
         if average is not None:
             baked[name] = average
     return baked

@@ -26,6 +26,7 @@ from . import card
 from .actor import ActorNet, HeadOutput, actor_losses
 from .config import DemoConditionedConfig
 from .demos import DemoBank, assign_demos, stack_demos, subsample_indices
+from .ema import PREFIX as EMA_PREFIX
 from .ema import WeightAverage
 from .readout import make_state_readout
 from .state import StateEncoder
@@ -209,10 +210,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
     def train(self, mode: bool = True) -> DemoConditionedPolicy:
         """Eval mode runs the EMA of the weights (if ``ema_decay`` > 0), training mode the trained ones."""
         super().train(mode)
-        if self.ema is not None and mode:
-            self.ema.swap_out()
-        elif self.ema is not None:
-            self.ema.swap_in()
+        if self.ema is not None:
+            (self.ema.swap_out if mode else self.ema.swap_in)()
         return self
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
@@ -490,7 +489,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         randomly initialised module when the checkpoint does not match the config."""
         state = load_file(model_file, device=resolve_safetensors_device(map_location))
         if model._weight_average() is None:  # ema_decay=0 on an EMA checkpoint: its trained weights
-            state = {k: v for k, v in state.items() if not k.startswith("ema.")}
+            state = {k: v for k, v in state.items() if not k.startswith(EMA_PREFIX)}
         own = model.state_dict()
         missing, unexpected = sorted(own.keys() - state.keys()), sorted(state.keys() - own.keys())
         shapes = [
