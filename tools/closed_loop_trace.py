@@ -22,6 +22,7 @@ from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
 import gym_scan  # noqa: F401  (registers the env ids)
 import lerobot_scan  # noqa: F401  (registers the policy types)
+from gym_scan.scenes import SCENE_MODES, scene_seed
 from lerobot_scan.envs import ScanEnvConfig
 
 
@@ -32,7 +33,8 @@ def main() -> None:
     p.add_argument("--task", default="ScanPickPlace-v0")
     p.add_argument("--split", default="novel")
     p.add_argument("--env-index", type=int, default=0)
-    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=1000, help="the trial seed, as scan-fewshot-eval's --seed + i")
+    p.add_argument("--scenes", default="pair", choices=list(SCENE_MODES), help="as in scan-fewshot-eval")
     p.add_argument(
         "--every", type=int, default=3, help="print every n-th step (and every closed-gripper step)"
     )
@@ -48,7 +50,7 @@ def main() -> None:
     env_pre, _ = make_env_pre_post_processors(env_cfg, policy.config)
     env = gym.make(args.task, split=args.split, env_index=args.env_index, obs_type=obs_type)
     scan = env.unwrapped
-    obs, info = env.reset(seed=args.seed)
+    obs, info = env.reset(seed=scene_seed(scan.environment, args.seed, args.scenes))
     policy.reset()
     print(f"{scan.task_description} (target slot: {scan.environment.target_slot})")
     for t in range(100):  # the registered time limit; the loop also stops at truncation

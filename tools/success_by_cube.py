@@ -21,12 +21,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gym_scan  # noqa: E402, F401  (registers the envs)
+from gym_scan.bowls import get_environment  # noqa: E402
 from gym_scan.scene import CUBE_REGION  # noqa: E402
+from gym_scan.scenes import scene_seed  # noqa: E402
 
 
 def trials(eval_dir: Path, shots: int) -> tuple[dict, list[tuple[int, int, bool]]]:
     """The run's results.json and (env index, trial, success) of every episode, from k<K>/eval_info.json.
-    lerobot-eval seeds trial i of every environment with ``seed + i``."""
+    lerobot-eval seeds trial i of every environment with ``seed + i`` (keyed on the bowl pair by
+    ``--scenes pair``, :func:`gym_scan.scenes.scene_seed`)."""
     results = json.loads((eval_dir / "results.json").read_text())
     info = json.loads((eval_dir / f"k{shots}" / "eval_info.json").read_text())
     rows = [
@@ -37,14 +40,17 @@ def trials(eval_dir: Path, shots: int) -> tuple[dict, list[tuple[int, int, bool]
     return results, rows
 
 
-def cube_starts(task: str, split: str, seed: int, rows: list[tuple[int, int, bool]]) -> np.ndarray:
+def cube_starts(
+    task: str, split: str, seed: int, rows: list[tuple[int, int, bool]], scenes: str
+) -> np.ndarray:
     """Initial cube (x, y) of each row's episode."""
     envs: dict[int, gym.Env] = {}
     xy = []
     for env_index, trial, _ in rows:
         if env_index not in envs:
             envs[env_index] = gym.make(task, obs_type="state", split=split, env_index=env_index)
-        obs, _ = envs[env_index].reset(seed=seed + trial)
+        environment = get_environment(split, env_index)
+        obs, _ = envs[env_index].reset(seed=scene_seed(environment, seed + trial, scenes))
         xy.append(obs["environment_state"][:2])
     for env in envs.values():
         env.close()
@@ -59,7 +65,8 @@ def main() -> None:
     p.add_argument("--out", type=Path, required=True, help="path prefix of the .json and .png written")
     args = p.parse_args()
     results, rows = trials(args.eval_dir, args.shots)
-    xy = cube_starts(results["task"], results["split"], results["seed"], rows)
+    scenes = results.get("scenes", "shared")  # runs before the pair keying recorded none
+    xy = cube_starts(results["task"], results["split"], results["seed"], rows, scenes)
     success = np.array([ok for *_, ok in rows], dtype=float)
     lo, hi = np.asarray(CUBE_REGION.low), np.asarray(CUBE_REGION.high)
     by_axis = {}
@@ -72,10 +79,11 @@ def main() -> None:
              "episodes": int(m.sum()), "success": round(float(success[m].mean()), 4) if m.any() else None}
             for b, m in enumerate(masks)
         ]  # fmt: skip
-    summary = {"eval_dir": str(args.eval_dir), "shots": args.shots, "episodes": len(rows), "by_axis": by_axis}
+    summary = {"eval_dir": str(args.eval_dir), "shots": args.shots, "episodes": len(rows), "scenes": scenes,
+               "distinct_starts": len(np.unique(xy.round(4), axis=0)), "by_axis": by_axis}  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
-    # Trials share their seeds across environments, so many episodes start at one position: one dot per
+    # Trials may share a start (reverse environments; every environment with --scenes shared): one dot per
     # distinct start, coloured by its success rate, sized by its episodes.
     starts, inverse = np.unique(xy.round(4), axis=0, return_inverse=True)
     rate = np.bincount(inverse, success) / np.bincount(inverse)

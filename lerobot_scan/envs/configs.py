@@ -70,6 +70,9 @@ class ScanEnvConfig(EnvConfig):
             environment); smaller is faster, which matters most in the state track.
         env_indices: environments of the split to build; None = all of them.
         max_episode_steps: time limit (100 in the paper, supp. Table 4).
+        scenes: "pair" (default): trial seeds are keyed on each environment's bowl pair
+            (:mod:`gym_scan.scenes`), so every pair of reverse environments meets its own scenes; "shared":
+            trial i starts from the same scene in every environment (results before the pair keying).
     """
 
     task: str = "ScanPickPlace-v0"
@@ -81,6 +84,7 @@ class ScanEnvConfig(EnvConfig):
     env_indices: list[int] | None = None
     max_episode_steps: int = 100
     fps: int = 10
+    scenes: str = "pair"
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -98,6 +102,10 @@ class ScanEnvConfig(EnvConfig):
             raise ValueError(f"`split` must be 'base' or 'novel'. Got {self.split!r}.")
         if self.robot not in ("panda", "ur5e"):
             raise ValueError(f"`robot` must be 'panda' or 'ur5e'. Got {self.robot!r}.")
+        from gym_scan.scenes import SCENE_MODES
+
+        if self.scenes not in SCENE_MODES:
+            raise ValueError(f"`scenes` must be one of {list(SCENE_MODES)}. Got {self.scenes!r}.")
         from gym_scan import ENV_IDS
         from gym_scan.env import OBS_TYPES
         from gym_scan.state import environment_state_names
@@ -140,6 +148,7 @@ class ScanEnvConfig(EnvConfig):
         """{task: {env_index: VectorEnv of n_envs copies of that environment}}."""
         import gym_scan  # noqa: F401  (registers the ids)
         from gym_scan.bowls import ENVIRONMENTS
+        from gym_scan.scenes import PairSceneSeeds
 
         n_available = len(ENVIRONMENTS[self.split])
         indices = list(range(n_available)) if self.env_indices is None else list(self.env_indices)
@@ -153,7 +162,8 @@ class ScanEnvConfig(EnvConfig):
             def make_one() -> gym.Env:
                 # "module:id" makes gymnasium import gym_scan first, also inside async worker processes.
                 env_id = f"{self.package_name}:{self.gym_id}"
-                return gym.make(env_id, disable_env_checker=True, env_index=index, **self.gym_kwargs)
+                env = gym.make(env_id, disable_env_checker=True, env_index=index, **self.gym_kwargs)
+                return PairSceneSeeds(env) if self.scenes == "pair" else env
 
             return env_cls([make_one] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **extra)
 

@@ -8,7 +8,9 @@ measures fitting, and a subset of novel environments, which measures generalisat
 vs training states) to ``<train-dir>/val/curve.json`` and ``curve.png``, and the best checkpoint by the first
 set's success (ties: its stage success, then the other sets') to ``best.json`` with the steps it chose
 from, written only when every finished checkpoint has been evaluated. ``--watch`` keeps evaluating
-new checkpoints while the training runs, until the one of ``--until-step`` is done.
+new checkpoints while the training runs, until the one of ``--until-step`` is done. ``--trained-weights``
+evaluates an EMA run's trained weights instead of their average, into ``<train-dir>/val_trained/``, so one
+run gives both curves (it chooses nothing: the recipes read ``val/best.json``).
 
     scan-checkpoint-eval --train-dir outputs/train_scan --set novel=data/pp_novel_ur5e:3,7,18,22 \\
         --set base=data/pp_base_ur5e:0,13 --episodes-per-env 2 --seed 2000 --watch --until-step 30000
@@ -25,7 +27,9 @@ from typing import Any
 
 from gym_scan.bowls import ENVIRONMENTS
 from gym_scan.collect import parse_env_indices
+from gym_scan.scenes import SCENE_MODES
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun
+from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
 
 
@@ -36,6 +40,11 @@ def parse_set(text: str) -> tuple[str, Path, str]:
     if not (sep and sep2 and name and root and envs):
         raise argparse.ArgumentTypeError(f"--set must look like name=DEMO_ROOT:ENV_INDICES, got {text!r}")
     return name, Path(root), envs
+
+
+def set_split(demo_root: Path) -> str:
+    """The split of a validation set, read from its demo dataset's name."""
+    return "novel" if "novel" in demo_root.name else "base"
 
 
 def finished_checkpoints(train_dir: Path) -> list[tuple[int, Path]]:
@@ -72,10 +81,10 @@ def states_per_step(checkpoint: Path) -> int:
 
 
 def evaluate(args: argparse.Namespace, step: int, checkpoint: Path) -> dict[str, Any]:
-    """Every validation set on one checkpoint; the split of a set is read from its demo dataset's name."""
+    """Every validation set on one checkpoint."""
     row: dict[str, Any] = {"step": step, "states": step * states_per_step(checkpoint), "sets": {}}
     for name, root, envs in args.set:
-        split = "novel" if "novel" in root.name else "base"
+        split = set_split(root)
         run = FewShotRun(
             policy_path=checkpoint,
             task=args.task,
@@ -83,15 +92,23 @@ def evaluate(args: argparse.Namespace, step: int, checkpoint: Path) -> dict[str,
             split=split,
             env_indices=list(parse_env_indices(envs, len(ENVIRONMENTS[split]))),
             episodes_per_env=args.episodes_per_env,
+            batch_size=args.batch_size,
+            workers=args.workers,
             seed=args.seed,
             max_episode_steps=args.max_episode_steps,
+            trained_weights=args.trained_weights,
+            scenes=args.scenes,
         )
-        info = run.run(args.shots, args.train_dir / "val" / f"{step:06d}" / name)
+        info = run.run(args.shots, val_dir(args) / f"{step:06d}" / name)
         summary = summarize_eval_info(info, NUM_STAGES[args.task])
         row["sets"][name] = {k: summary[k] for k in ("success_mean", "success_std", "stage_success_mean")}
         print(f"[scan-checkpoint-eval] step {step} {name}: success {100 * summary['success_mean']:.1f}%, "
               f"stages {[round(100 * s, 1) for s in summary['stage_success_mean']]}", flush=True)  # fmt: skip
     return row
+
+
+def val_dir(args: argparse.Namespace) -> Path:
+    return args.train_dir / ("val_trained" if args.trained_weights else "val")
 
 
 def best_row(rows: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
@@ -138,7 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shots", type=int, default=5)
     p.add_argument("--episodes-per-env", type=int, default=2)
     p.add_argument("--seed", type=int, default=2000, help="trial seeds (keep them apart from the test's)")
+    p.add_argument("--batch-size", type=int, default=1, help="trials of an env stepped together")
+    p.add_argument("--workers", type=int, default=1, help="parallel lerobot-eval processes")
     p.add_argument("--max-episode-steps", type=int, default=100, help="trial length limit (paper: 100)")
+    p.add_argument("--trained-weights", action="store_true",
+                   help="an EMA run's trained weights, not their average (to val_trained/)")  # fmt: skip
+    p.add_argument("--scenes", default="pair", choices=list(SCENE_MODES), help="as in scan-fewshot-eval")
     p.add_argument("--watch", action="store_true", help="keep evaluating new checkpoints")
     p.add_argument("--until-step", type=int, default=None, help="with --watch: stop after this step")
     p.add_argument("--poll-s", type=float, default=60.0)
@@ -159,9 +181,23 @@ def main(argv: list[str] | None = None) -> int:
     if not args.set:
         parser.error("--set is required (unless --chosen)")
     names = [name for name, _, _ in args.set]
-    val = args.train_dir / "val"
+    finished = finished_checkpoints(args.train_dir)
+    try:  # the sets' demos against the newest checkpoint, before any lerobot-eval starts
+        for _, root, envs in args.set if finished else []:
+            split = set_split(root)
+            indices = list(parse_env_indices(envs, len(ENVIRONMENTS[split])))
+            check_demos(check_checkpoint(finished[-1][1]), root, args.task, split, indices, args.shots)
+    except ValueError as e:
+        print(f"scan-checkpoint-eval: error: {e}", file=sys.stderr)
+        return 2
+    val = val_dir(args)
     curve_path = val / "curve.json"
-    rows = {r["step"]: r for r in json.loads(curve_path.read_text())["rows"]} if curve_path.exists() else {}
+    curve = json.loads(curve_path.read_text()) if curve_path.exists() else {"rows": [], "scenes": args.scenes}
+    if curve.get("scenes", "shared") != args.scenes:
+        print(f"scan-checkpoint-eval: error: {curve_path} was played with --scenes "
+              f"{curve.get('scenes', 'shared')}, not {args.scenes}.", file=sys.stderr)  # fmt: skip
+        return 2
+    rows = {r["step"]: r for r in curve["rows"]}
     while True:
         for step, checkpoint in finished_checkpoints(args.train_dir):
             if step in rows:
@@ -170,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
             ordered = [rows[s] for s in sorted(rows)]
             best = best_row(ordered, names)
             payload = {"task": args.task, "shots": args.shots, "episodes_per_env": args.episodes_per_env,
-                       "seed": args.seed, "sets": {n: {"demo_root": str(r), "env_indices": e}
+                       "seed": args.seed, "scenes": args.scenes, "trained_weights": args.trained_weights,
+                       "sets": {n: {"demo_root": str(r), "env_indices": e}
                                                    for n, r, e in args.set},
                        "rows": ordered, "best_step": best["step"]}  # fmt: skip
             write_json_atomic(curve_path, payload)

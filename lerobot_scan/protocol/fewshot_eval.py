@@ -10,6 +10,11 @@ are then reduced to the paper's "mean ± std over environments" plus per-stage s
 reverse environment (same scene, the other bowl as target; see :mod:`lerobot_scan.protocol.swap`).
 Success is also split by the target's slot (front / rear), which the scene alone cannot tell.
 
+``--scenes pair`` (default) keys each trial's scene on the environment's bowl pair (:mod:`gym_scan.scenes`):
+56 environments x 20 trials start from 28 x 20 scenes, each shared by an environment and its reverse, and
+the same for every method evaluated with the same seed; ``shared`` reproduces the runs before it (trial i
+starts from one scene in every environment).
+
 Resumable: a finished K keeps its `k<K>/eval_info.json` and is not run again; an interrupted one is rerun from
 scratch in a `.partial` folder, so a folder without `.partial` is always complete.
 """
@@ -25,8 +30,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gym_scan.bowls import ENVIRONMENTS, get_environment
+from gym_scan.bowls import ENVIRONMENTS, get_environment, reverse_environment
 from gym_scan.collect import parse_env_indices
+from gym_scan.scenes import SCENE_MODES
+from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 from lerobot_scan.protocol.report import format_mean_std, summarize_eval_info, write_json_atomic
 from lerobot_scan.protocol.swap import write_swapped_demos
 
@@ -64,6 +71,7 @@ class FewShotRun:
     workers: int = 1  # parallel lerobot-eval processes over disjoint environment subsets
     render_size: int = 256  # side of the rollout videos' frames
     trained_weights: bool = False  # an EMA checkpoint's trained weights instead of their average (ablation)
+    scenes: str = "pair"  # gym_scan.scenes: trial scenes keyed on the bowl pair, or "shared" by all envs
 
     def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The `lerobot-eval` command line of one K-shot run over ``env_indices`` (default: the run's)."""
@@ -81,6 +89,7 @@ class FewShotRun:
             f"--env.max_episode_steps={self.max_episode_steps}",
             f"--env.obs_type={env_obs_type(self.policy_path)}",
             f"--env.render_size={self.render_size}",
+            f"--env.scenes={self.scenes}",
             f"--eval.n_episodes={self.episodes_per_env}",
             f"--eval.batch_size={self.batch_size}",
             "--eval.use_async_envs=false",
@@ -109,6 +118,12 @@ class FewShotRun:
                     f"{info_path} holds {found} episodes, not {expected} ({len(indices)} environments x "
                     f"{self.episodes_per_env} trials): give another --output-dir, or delete it to rerun."
                 )
+            scenes = info.get("scenes", "shared")  # runs before the pair keying recorded none
+            if scenes != self.scenes:
+                raise ValueError(
+                    f"{info_path} was played with --scenes {scenes}, not {self.scenes}: give another "
+                    "--output-dir, or delete it to rerun."
+                )
             print(f"[scan-fewshot-eval] K={shots}: reusing {info_path}")
             return info
         partial = output_dir.with_name(output_dir.name + ".partial")
@@ -133,7 +148,8 @@ class FewShotRun:
             write_json_atomic(partial / "eval_info.json", merge_eval_infos(parts))
         # lerobot-eval recorded its video paths inside the .partial folder: point them at the final one.
         partial_info = partial / "eval_info.json"
-        partial_info.write_text(partial_info.read_text().replace(f"{partial}/", f"{output_dir}/"))
+        info = json.loads(partial_info.read_text().replace(f"{partial}/", f"{output_dir}/"))
+        write_json_atomic(partial_info, {**info, "scenes": self.scenes})
         partial.rename(output_dir)
         return json.loads(info_path.read_text())
 
@@ -211,6 +227,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=256,
         help="side of the rollout videos (10 per env); smaller is faster",
     )
+    p.add_argument(
+        "--scenes",
+        default="pair",
+        choices=list(SCENE_MODES),
+        help="pair: each trial's scene keyed on the env's bowl pair (default); shared: trial i of every "
+        "env starts from one scene (runs before the pair keying)",
+    )
     p.add_argument("--output-dir", type=Path, default=Path("outputs/fewshot_eval"))
     return p
 
@@ -225,6 +248,16 @@ def by_slot(summary: dict[str, Any], split: str) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    env_indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS[args.split])))
+    try:  # before any process starts: one line naming the problem, exit 2
+        config = check_checkpoint(args.policy_path)
+        demo_envs = env_indices
+        if args.swap_demos:  # each environment is conditioned on its reverse's demos
+            demo_envs = [reverse_environment(get_environment(args.split, i)).index for i in env_indices]
+        check_demos(config, args.demo_root, args.task, args.split, demo_envs, max(args.shots))
+    except ValueError as e:
+        print(f"scan-fewshot-eval: error: {e}", file=sys.stderr)
+        return 2
     if args.swap_demos:
         args.demo_root = write_swapped_demos(
             args.demo_root, args.output_dir / "swapped_demos", args.task, args.split
@@ -238,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "swapped_demos": args.swap_demos,
         "trained_weights": args.trained_weights,
+        "scenes": args.scenes,
         "shots": {},
     }
     run = FewShotRun(
@@ -246,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         demo_root=args.demo_root,
         demo_repo_id=args.demo_repo_id,
         split=args.split,
-        env_indices=list(parse_env_indices(args.env_indices, len(ENVIRONMENTS[args.split]))),
+        env_indices=env_indices,
         episodes_per_env=args.episodes_per_env,
         batch_size=args.batch_size,
         seed=args.seed,
@@ -255,6 +289,7 @@ def main(argv: list[str] | None = None) -> int:
         workers=max(1, args.workers),
         render_size=args.render_size,
         trained_weights=args.trained_weights,
+        scenes=args.scenes,
     )
     for shots in args.shots:
         try:
