@@ -5,9 +5,11 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
+import torch
 from safetensors.torch import load_file
 
 pytestmark = pytest.mark.slow
@@ -70,6 +72,10 @@ def test_train_then_eval(collected, tmp_path):
     more = [a.replace("--episodes-per-env=2", "--episodes-per-env=3") for a in fewshot]  # not a 2-trial run
     proc = subprocess.run(more, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=600)
     assert proc.returncode != 0 and "holds 2 episodes, not 3" in proc.stderr
+    assert results["scenes"] == "pair"  # the default: each trial's scene keyed on the env's bowl pair
+    shared = [*fewshot, "--scenes=shared"]  # a rerun under the old scenes must not reuse this one
+    proc = subprocess.run(shared, cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    assert proc.returncode == 2 and "played with --scenes pair, not shared" in proc.stderr
 
     # Two lerobot-eval workers over disjoint envs, merged; and the swap control (env 7 is env 0 reversed).
     swap_dir = tmp_path / "swap"
@@ -203,3 +209,30 @@ def test_accelerate_two_processes_train_and_resume(policy_type, collected_state,
     assert "Effective batch size: 2 x 2 = 4" in out
     weights = load_file(train_dir / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors")
     assert weights["ema.updates"].item() == 4  # lerobot-train updates the weights' EMA, and resumes it
+
+
+def test_kill_9_then_resume_equals_the_uninterrupted_run(collected_state, tmp_path):
+    """`kill -9` during lerobot-train, then `--resume=true`: the final weights (and their EMA) are bit for
+    bit those of the same run uninterrupted; the demo draws continue from the checkpoint's step count."""
+    train = [str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
+             f"--dataset.root={collected_state}", "--policy.type=scan", "--policy.obs_type=state",
+             "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2",
+             "--policy.ema_decay=0.9", "--steps=200", "--save_freq=20", "--batch_size=2", "--num_workers=0",
+             "--seed=3"]  # fmt: skip
+    whole, broken = tmp_path / "whole", tmp_path / "broken"
+    run([*train, f"--output_dir={whole}"], cwd=tmp_path)
+    proc = subprocess.Popen([*train, f"--output_dir={broken}"], cwd=tmp_path, env=ENV,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    first = broken / "checkpoints" / "000020" / "training_state" / "training_step.json"
+    while not first.exists() and proc.poll() is None:
+        time.sleep(0.05)
+    proc.kill()  # SIGKILL: no clean-up of any kind
+    proc.wait()
+    assert not (broken / "checkpoints" / "000200").exists(), "the run ended before it could be killed"
+    last = broken / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    run([str(BIN / "lerobot-train"), f"--config_path={last}", "--resume=true"], cwd=tmp_path)
+    final = "checkpoints/000200/pretrained_model"
+    a, b = load_file(whole / final / "model.safetensors"), load_file(broken / final / "model.safetensors")
+    assert a.keys() == b.keys() and any(k.startswith("ema.") for k in a)
+    assert all(torch.equal(a[k], b[k]) for k in a), [k for k in a if not torch.equal(a[k], b[k])][:5]
+    assert json.loads((broken / final / "demo_draws.json").read_text()) == {"steps": 200}

@@ -92,3 +92,13 @@ def test_usage_gives_bc_no_demo_flags_and_takes_the_environments():
     assert "--policy.demo_root" in usage({"type": "scan", "n_demos": 5}, None)
     bc = usage({"type": "bc"}, "ScanPickPlace-v0", "--env.split=base --env.env_indices='[0]'")
     assert "demo_root" not in bc and "--env.split=base --env.env_indices='[0]'" in bc
+
+
+@pytest.mark.parametrize("folder", sorted(p.name for p in (ROOT / "checkpoints").iterdir() if p.is_dir()))
+def test_shipped_folders_hold_no_training_machine_path(folder):
+    """A shipped folder names no dataset, output folder or home of the machine it was trained on."""
+    config = json.loads((ROOT / "checkpoints" / folder / "config.json").read_text())
+    assert config.get("pretrained_path") is None and config.get("demo_root") is None
+    texts = [p.read_text() for p in (ROOT / "checkpoints" / folder).glob("*.json")]
+    for marker in ('"outputs/', '"data/', "/tmp/", "/root/", "/home/", "/work/"):
+        assert not any(marker in text for text in texts), f"{folder} holds a path with {marker}"

@@ -68,7 +68,8 @@ def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] |
         if path.name in KEPT or path.name.startswith("policy_"):  # processors: policy_*.json/.safetensors
             shutil.copy2(path, partial / path.name)
     config = json.loads((partial / "config.json").read_text())
-    config["demo_root"] = config["demo_repo_id"] = None
+    # No path of the training machine: the demos are given at evaluation and the folder is its own source.
+    config["demo_root"] = config["demo_repo_id"] = config["pretrained_path"] = None
     if config.get("ema_decay", 0) > 0:  # the averaged weights are the policy: bake them in
         weights = partial / "model.safetensors"
         save_file(ema.bake(load_file(weights)), weights, metadata={"format": "pt"})

@@ -1,0 +1,104 @@
+"""Pre-flight checks of the protocol commands: before any `lerobot-eval` starts, the checkpoint must be a
+readable pretrained_model folder and the demo dataset must match it and hold >= K demonstrations of every
+requested environment. A failed check raises ``ValueError`` with one line naming the problem and the fix,
+which the commands print as ``<command>: error: ...`` and exit 2 (instead of two tracebacks from inside a
+subprocess)."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from gym_scan.bowls import get_environment
+from gym_scan.tasks import get_task
+from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
+
+POLICY_TYPES = ("scan", "bc", "taskemb", "tanet", "metabc")
+
+
+def check_checkpoint(policy_path: Path) -> dict[str, Any]:
+    """The checkpoint's config, after checking that it is a pretrained_model folder of one of our policy
+    types whose weights file is a readable safetensors file (its header is parsed, not the tensors)."""
+    from safetensors import safe_open
+
+    policy_path = Path(policy_path)
+    config_path, weights = policy_path / "config.json", policy_path / "model.safetensors"
+    if not config_path.is_file() or not weights.is_file():
+        raise ValueError(
+            f"{policy_path} is not a pretrained_model folder (needs config.json and model.safetensors): "
+            "give e.g. <train-dir>/checkpoints/<step>/pretrained_model or a shipped checkpoints/<name>."
+        )
+    try:
+        config = json.loads(config_path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{config_path} is not valid JSON ({e}).") from None
+    if config.get("type") not in POLICY_TYPES:
+        raise ValueError(
+            f"{config_path} is a {config.get('type')!r} policy; these commands take "
+            f"{', '.join(POLICY_TYPES)}."
+        )
+    try:
+        with safe_open(str(weights), framework="pt") as f:
+            f.keys()
+    except Exception as e:  # safetensors raises its own error types for a truncated or foreign file
+        raise ValueError(f"{weights} is not a readable safetensors file ({e}): re-export it.") from None
+    return config
+
+
+def demo_counts(demo_root: Path) -> Counter[str]:
+    """Episodes per task string of a LeRobotDataset, from its episode metadata."""
+    files = sorted((Path(demo_root) / "meta" / "episodes").glob("*/*.parquet"))
+    if not (Path(demo_root) / "meta" / "info.json").is_file() or not files:
+        raise ValueError(f"{demo_root} is not a LeRobotDataset (no meta/info.json or meta/episodes/).")
+    tasks = pd.concat(pd.read_parquet(f, columns=["tasks"]) for f in files)["tasks"]
+    return Counter(task for episode_tasks in tasks for task in episode_tasks)
+
+
+def check_demos(
+    config: dict[str, Any], demo_root: Path, gym_id: str, split: str, env_indices: list[int], shots: int
+) -> None:
+    """The demo dataset has what the policy reads (its cameras at its image size, or the environment state)
+    and >= ``shots`` demonstrations of every environment in ``env_indices``."""
+    if config["type"] == "bc":  # BC reads no demonstrations
+        return
+    info_path = Path(demo_root) / "meta" / "info.json"
+    if not info_path.is_file():
+        raise ValueError(f"{demo_root} is not a LeRobotDataset (no meta/info.json).")
+    features = json.loads(info_path.read_text())["features"]
+    if config.get("obs_type") == "state":
+        keys = [config.get("env_state_key", "observation.environment_state")]
+    else:
+        keys = [config.get("rgb_key", "observation.images.front")]
+        keys += [config["depth_key"]] if config.get("depth_key") else []
+    size = config.get("image_size") if config.get("obs_type") != "state" else None
+    for key in keys:
+        if key not in features:
+            raise ValueError(
+                f"The demo dataset {demo_root} has no {key!r}, which this {config.get('obs_type', 'images')} "
+                f"policy reads from its demos (it has {sorted(features)})."
+            )
+        if size and features[key]["shape"][0] != size:
+            raise ValueError(
+                f"{key} of the demo dataset {demo_root} is {features[key]['shape'][0]} px, the policy's is "
+                f"{size} px: collect the demos with --image-size {size}."
+            )
+    counts = demo_counts(demo_root)
+    task = get_task(TASK_OF_GYM_ID[gym_id])
+    short = []
+    for index in env_indices:
+        env = get_environment(split, index)
+        found = counts.get(task.describe(env), 0)
+        if found < shots:
+            short.append(f"{env.env_id} ({found})")
+    if short:
+        raise ValueError(
+            f"The demo dataset {demo_root} holds fewer than K={shots} demonstrations of {len(short)} of the "
+            f"{len(env_indices)} requested {split} environments: {', '.join(short[:6])}"
+            f"{' ...' if len(short) > 6 else ''}; collect them with gym-scan-collect --task "
+            f"{TASK_OF_GYM_ID[gym_id]} --split {split} --episodes-per-env {shots} --env-indices ..., or "
+            "choose --env-indices it covers."
+        )

@@ -1,0 +1,70 @@
+"""Pre-flight checks: bad checkpoints and demo datasets that do not cover the request stop the protocol
+commands in one line with exit 2, before any `lerobot-eval` starts."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
+
+ROOT = Path(__file__).resolve().parent.parent
+STATE_CKPT = ROOT / "checkpoints" / "scan_pp_state"
+IMAGE_CKPT = ROOT / "checkpoints" / "scan_pp_image"
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def state_demos(tmp_path_factory) -> Path:
+    """2 state-track UR5e demos of novel environments 0 and 7 (7 is 0's reverse)."""
+    from gym_scan.collect import main as collect
+
+    root = tmp_path_factory.mktemp("preflight") / "demos"
+    assert collect(["--task", "pp", "--split", "novel", "--robot", "ur5e", "--obs-type", "state",
+                    "--env-indices", "0,7", "--episodes-per-env", "2", "--workers", "1", "--root", str(root),
+                    "--repo-id", "local/preflight"]) == 0  # fmt: skip
+    return root
+
+
+def test_demos_must_cover_every_environment_with_k(state_demos):
+    config = check_checkpoint(STATE_CKPT)
+    check_demos(config, state_demos, "ScanPickPlace-v0", "novel", [0, 7], 2)
+    with pytest.raises(ValueError, match=r"fewer than K=5 .* novel/00 \(2\), novel/07 \(2\)"):
+        check_demos(config, state_demos, "ScanPickPlace-v0", "novel", [0, 7], 5)
+    with pytest.raises(ValueError, match=r"novel/03 \(0\)"):
+        check_demos(config, state_demos, "ScanPickPlace-v0", "novel", [0, 3], 1)
+    with pytest.raises(ValueError, match="has no 'observation.images.front'"):  # an image policy, state demos
+        check_demos(check_checkpoint(IMAGE_CKPT), state_demos, "ScanPickPlace-v0", "novel", [0], 1)
+    with pytest.raises(ValueError, match="is not a LeRobotDataset"):
+        check_demos(config, state_demos / "meta", "ScanPickPlace-v0", "novel", [0], 1)
+
+
+def test_bad_checkpoints_are_named(tmp_path):
+    bad = tmp_path / "ckpt"
+    shutil.copytree(STATE_CKPT, bad)
+    weights = (bad / "model.safetensors").read_bytes()
+    (bad / "model.safetensors").write_bytes(weights[:100])  # truncated inside the header
+    with pytest.raises(ValueError, match="not a readable safetensors file"):
+        check_checkpoint(bad)
+    config = json.loads((STATE_CKPT / "config.json").read_text())
+    (bad / "config.json").write_text(json.dumps({**config, "type": "act"}))
+    with pytest.raises(ValueError, match="is a 'act' policy"):
+        check_checkpoint(bad)
+    with pytest.raises(ValueError, match="not a pretrained_model folder"):
+        check_checkpoint(tmp_path)
+
+
+def test_missing_demos_stop_the_meta_test_in_one_line(state_demos, tmp_path):
+    proc = subprocess.run(
+        [str(BIN / "scan-fewshot-eval"), f"--policy-path={STATE_CKPT}", f"--demo-root={state_demos}",
+         "--env-indices=0,3", "--shots", "1", f"--output-dir={tmp_path / 'eval'}"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "novel/03 (0)" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "eval").exists()
