@@ -8,6 +8,7 @@ returns no demo module and gets no task embedding.
 from __future__ import annotations
 
 import abc
+import json
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -31,6 +32,8 @@ from .ema import WeightAverage
 from .readout import make_state_readout
 from .state import StateEncoder
 from .visual import VisualHead, random_shift
+
+DEMO_DRAWS_FILE = "demo_draws.json"  # beside model.safetensors in a checkpoint (scan-export drops it)
 
 
 class DemoModule(nn.Module, abc.ABC):
@@ -166,8 +169,12 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         )
 
         self._demo_bank: DemoBank | None = None
-        # One demo-draw stream per training process (accelerate/torchrun set RANK), so ranks differ.
-        self._rng = np.random.default_rng([config.demo_seed, int(os.environ.get("RANK", "0"))])
+        # Training draws demos from a stream keyed on (demo_seed, rank, training step): ranks (accelerate and
+        # torchrun set RANK) differ, and the step count, saved with the weights, makes a resumed run draw
+        # what the uninterrupted one would have.
+        self._rank = int(os.environ.get("RANK", "0"))
+        self._training_steps = 0
+        self._rng: np.random.Generator | None = None  # set by every training forward
         self._user_demos: dict[str, list[Tensor]] = {}
         self._encoded_cache: dict[str, Any] = {}
         self.last_extras: dict[str, dict[str, Tensor]] = {}
@@ -215,7 +222,9 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         return self
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
-        """A checkpoint holds the trained weights (resumed) and their EMA (evaluated), whatever the mode."""
+        """A checkpoint holds the trained weights (resumed) and their EMA (evaluated), whatever the mode,
+        and the number of training steps that drew demos (:data:`DEMO_DRAWS_FILE`)."""
+        (Path(save_directory) / DEMO_DRAWS_FILE).write_text(json.dumps({"steps": self._training_steps}))
         if self.ema is None or state_dict is not None:
             return super()._save_pretrained(save_directory, state_dict)
         with self.ema.trained_weights():
@@ -234,6 +243,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                 and ``timestamp`` (B,) of each window's first frame.
         """
         self._encoded_cache.clear()  # weights change: encodings cached for evaluation are stale
+        self._rng = self._next_demo_rng()
         s = self._playout_states(batch)
         emb_task = None
         if self._uses_demos:
@@ -477,6 +487,12 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                 self.last_extras[task] = {"rows": rows, **extras}
         return self.actor.act(emb_p, emb_crp, batch[OBS_STATE], emb_task, self._step)
 
+    def _next_demo_rng(self) -> np.random.Generator:
+        """The demo-draw stream of the next training step (called once per training forward)."""
+        rng = np.random.default_rng([self.config.demo_seed, self._rank, self._training_steps])
+        self._training_steps += 1
+        return rng
+
     def _weight_average(self) -> WeightAverage | None:
         """The EMA of the weights, built on first use (None when ``ema_decay`` is 0)."""
         if self.ema is None and self.config.ema_decay > 0:
@@ -503,6 +519,9 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                 f"missing {missing[:10]}, unexpected {unexpected[:10]}, shape mismatches {shapes[:10]}."
             )
         model.load_state_dict(state, strict=True)
+        draws = Path(model_file).parent / DEMO_DRAWS_FILE
+        if draws.is_file():  # a lerobot-train checkpoint: --resume continues its demo stream
+            model._training_steps = int(json.loads(draws.read_text())["steps"])
         return model
 
 

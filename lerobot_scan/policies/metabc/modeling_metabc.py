@@ -192,6 +192,7 @@ class MetaBCPolicy(DemoConditionedPolicy):
             batch: as for :meth:`DemoConditionedPolicy.forward`.
         """
         self._adapted_cache.clear()  # weights change: adapted parameters cached for evaluation are stale
+        self._rng = self._next_demo_rng()
         cfg = self.config
         s = self._playout_states(batch)
         real = s.act_mask.sum().clamp(min=1).item()
