@@ -132,7 +132,7 @@ def test_shipped_image_scan_reads_its_demos_in_lerobot_eval(tmp_path: Path) -> N
                     "--env-indices", f"{IMAGE_SCAN_ENV},{IMAGE_SCAN_REVERSE}", "--episodes-per-env", "5",
                     "--seed", "100", "--workers", "1", "--root", str(demos)],
                    check=True, env=env, capture_output=True)  # fmt: skip
-    successes = {}
+    successes, picks = {}, {}
     for swap in (False, True):
         out = tmp_path / f"eval_swap{int(swap)}"
         subprocess.run([str(bin_dir / "scan-fewshot-eval"), "--policy-path", str(folder),
@@ -141,5 +141,8 @@ def test_shipped_image_scan_reads_its_demos_in_lerobot_eval(tmp_path: Path) -> N
                         "--output-dir", str(out),
                         *(["--swap-demos"] if swap else [])],
                        check=True, env=env, capture_output=True)  # fmt: skip
-        successes[swap] = json.loads((out / "results.json").read_text())["shots"]["5"]["success_mean"]
-    assert successes == {False: 1.0, True: 0.0}
+        summary = json.loads((out / "results.json").read_text())["shots"]["5"]
+        successes[swap], picks[swap] = summary["success_mean"], summary["stage_success_mean"][0]
+    # Two trials of the meta-test's scenes (keyed on the bowl pair): the right demos place the cube in at
+    # least one (the checkpoint succeeds ~71 % of the time), the reverse's never, though it still picks.
+    assert successes[False] >= 0.5 and successes[True] == 0.0 and picks[True] >= 0.5, (successes, picks)
