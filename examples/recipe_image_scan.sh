@@ -1,22 +1,24 @@
 #!/usr/bin/env bash
-# Image SCAN on 2 CPU cores (issue 14, rungs (b) and (c)): the recipe of image BC that grasps
-# (examples/recipe_image_bc.sh: auxiliary position loss, vision lr 1e-3, no dropout, windows of 8) on all
-# 110 base environments with UR5e demos, validated on base and novel environments, meta-tested on the 56
-# novel ones. Every step resumes. Run it whole, or one step:
+# Image SCAN on 2 CPU cores: the recipe of image BC that grasps (examples/recipe_image_bc.sh: auxiliary
+# position loss, vision lr 1e-3, no dropout, windows of 8) on all 110 base environments with UR5e demos,
+# evaluating the EMA of the weights (EMA=0: the trained weights), validated on base and novel environments,
+# meta-tested on the 56 novel ones with scenes keyed on each environment's bowl pair. Every step resumes.
+# Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
-# Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), TRIALS (test trials per novel env, paper: 20),
-# CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per lerobot-eval batch),
-# WATCH=1 (validate while training), EXTRA (lerobot-train flags).
+# Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
+# TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
+# lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
 BIN=.venv/bin
 DATA=${DATA:-data/images}
 OUT=${OUT:-outputs/images/scan_pp}
-STEPS=${STEPS:-12000}
-EPISODES=${EPISODES:-10}
+STEPS=${STEPS:-6000}
+EPISODES=${EPISODES:-20}
+EMA=${EMA:-0.999}  # the trained weights' closed-loop success swings; their average far less (state track)
 TRIALS=${TRIALS:-20}
-CONTROL_TRIALS=${CONTROL_TRIALS:-$TRIALS}
+CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
 EXTRA=${EXTRA:-}
 NOVEL_VAL=3,7,18,22,33,37,48,52  # one novel env per target bowl, 4 front + 4 rear targets
@@ -41,7 +43,8 @@ train() {
   else
     # shellcheck disable=SC2086
     $BIN/lerobot-train --policy.type=scan --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
-      --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 $EXTRA \
+      --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 \
+      --policy.ema_decay="$EMA" $EXTRA \
       --policy.demo_root=$DATA/pp_base_ur5e --policy.demo_repo_id=local/scan_pp_base_ur5e \
       --dataset.repo_id=local/scan_pp_base_panda_dart --dataset.root=$DATA/pp_base_panda_dart \
       --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed=1 \
@@ -50,15 +53,21 @@ train() {
 }
 
 validate() {
-  # Rung (b) on base envs (held-out seeds; choose by these) and generalisation on novel validation envs.
-  $BIN/scan-checkpoint-eval --train-dir $OUT/train --set base=$DATA/pp_base_ur5e:$BASE_VAL \
-    --set novel=$DATA/pp_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 \
-    ${WATCH:+--watch --until-step "$STEPS"}
+  # Checkpoint choice on base envs (held-out seeds) beside generalisation on novel validation envs, for the
+  # evaluated weights (val/); with the EMA on, the same checkpoints' trained weights too (val_trained/).
+  local val="$BIN/scan-checkpoint-eval --train-dir $OUT/train --set base=$DATA/pp_base_ur5e:$BASE_VAL \
+    --set novel=$DATA/pp_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 --batch-size 3"
+  if [ -n "${WATCH:-}" ]; then
+    $val --watch --until-step "$STEPS"
+  else
+    $val --workers 2
+  fi
+  if [ "$EMA" != 0 ]; then $val --workers 2 --trained-weights; fi
 }
 
 test_best() {
-  # Rung (c): all 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and
-  # K = 1 at CONTROL_TRIALS per env. BATCH trials of an env step together (the same trial seeds).
+  # All 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and K = 1 at
+  # CONTROL_TRIALS per env, at the checkpoint `validate` chose. BATCH trials of an env step together.
   local ckpt chosen  # the checkpoint `validate` chose (an error if it skipped one)
   chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train" --chosen)
   ckpt=${chosen#* }/pretrained_model
