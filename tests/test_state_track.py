@@ -133,8 +133,8 @@ def test_each_training_process_draws_its_own_demos(root: Path, monkeypatch: pyte
     for rank in ("0", "1"):
         monkeypatch.setenv("RANK", rank)
         policy = make_training_setup(config(), REPO, root, batch_size=2).policy
-        draws[rank] = [policy._rng.integers(1 << 30) for _ in range(4)]
-    assert draws["0"] != draws["1"]
+        draws[rank] = [policy._next_demo_rng().integers(1 << 30) for _ in range(4)]  # 4 training steps
+    assert draws["0"] != draws["1"] and len(set(draws["0"])) == 4  # and each step draws anew
 
 
 def test_ema_is_evaluated_and_the_trained_weights_are_resumed(root: Path, tmp_path: Path) -> None:

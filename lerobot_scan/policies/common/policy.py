@@ -266,6 +266,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
         """(B, 1, A) normalised action for a single-timestep batch (images (B, C, H, W), state (B, S))."""
         self.eval()
+        self.check_inputs(batch)
         return self._act(batch).to_action()[:, None]
 
     @torch.no_grad()
@@ -275,6 +276,20 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         action = self.predict_action_chunk(batch)[:, 0]
         self._step += 1
         return action
+
+    def check_inputs(self, batch: dict[str, Any]) -> None:
+        """Refuse a single-timestep batch whose inputs are missing, misshaped or non-finite (NaN would
+        otherwise come out as a NaN action); images may be of any size (the heads resize them)."""
+        for key, feature in self.config.input_features.items():
+            if key not in batch:
+                raise ValueError(
+                    f"The batch lacks {key!r}; the policy reads {sorted(self.config.input_features)}"
+                )
+            x, shape = batch[key], tuple(feature.shape)
+            if x.ndim != len(shape) + 1 or (len(shape) == 1 and x.shape[1:] != shape):
+                raise ValueError(f"{key} must be (B, {', '.join(map(str, shape))}); got {tuple(x.shape)}.")
+            if x.is_floating_point() and not torch.isfinite(x).all():
+                raise ValueError(f"{key} holds non-finite values (NaN or inf).")
 
     # Demonstrations.
 

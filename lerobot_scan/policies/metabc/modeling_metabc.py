@@ -222,6 +222,7 @@ class MetaBCPolicy(DemoConditionedPolicy):
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
         """(B, 1, A) normalised action for a single-timestep batch, each task with its adapted action head."""
         self.eval()
+        self.check_inputs(batch)
         emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x)
         b = emb_p.shape[0]
         if self._step is None or self._step.shape[0] != b:
