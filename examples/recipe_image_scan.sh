@@ -10,7 +10,7 @@
 # lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
+export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
 BIN=.venv/bin
 DATA=${DATA:-data/images}
 OUT=${OUT:-outputs/images/scan_pp}

@@ -88,7 +88,7 @@ def test_train_then_eval(collected, tmp_path):
 
     # Closed-loop validation curve over the run's checkpoints.
     val = [str(BIN / "scan-checkpoint-eval"), f"--train-dir={train_dir}", f"--set=novel={collected}:0",
-           "--episodes-per-env=1", "--max-episode-steps=3"]  # fmt: skip
+           "--shots=1", "--episodes-per-env=1", "--max-episode-steps=3"]  # fmt: skip
     assert "best step 2" in run(val, cwd=tmp_path)
     curve = json.loads((train_dir / "val" / "curve.json").read_text())
     assert [row["step"] for row in curve["rows"]] == [2] and curve["rows"][0]["states"] == 2 * 2 * 16

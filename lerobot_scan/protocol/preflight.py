@@ -61,8 +61,8 @@ def demo_counts(demo_root: Path) -> Counter[str]:
 def check_demos(
     config: dict[str, Any], demo_root: Path, gym_id: str, split: str, env_indices: list[int], shots: int
 ) -> None:
-    """The demo dataset has what the policy reads (its cameras at its image size, or the environment state)
-    and >= ``shots`` demonstrations of every environment in ``env_indices``."""
+    """The demo dataset has what the policy reads (its cameras, or the environment state) and >= ``shots``
+    demonstrations of every environment in ``env_indices``."""
     if config["type"] == "bc":  # BC reads no demonstrations
         return
     info_path = Path(demo_root) / "meta" / "info.json"
@@ -74,17 +74,11 @@ def check_demos(
     else:
         keys = [config.get("rgb_key", "observation.images.front")]
         keys += [config["depth_key"]] if config.get("depth_key") else []
-    size = config.get("image_size") if config.get("obs_type") != "state" else None
-    for key in keys:
+    for key in keys:  # (any image size: the heads resize frames to the policy's)
         if key not in features:
             raise ValueError(
                 f"The demo dataset {demo_root} has no {key!r}, which this {config.get('obs_type', 'images')} "
                 f"policy reads from its demos (it has {sorted(features)})."
-            )
-        if size and features[key]["shape"][0] != size:
-            raise ValueError(
-                f"{key} of the demo dataset {demo_root} is {features[key]['shape'][0]} px, the policy's is "
-                f"{size} px: collect the demos with --image-size {size}."
             )
     counts = demo_counts(demo_root)
     task = get_task(TASK_OF_GYM_ID[gym_id])
