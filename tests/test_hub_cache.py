@@ -108,6 +108,7 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
                            "--policy.device=cpu", "--env.type=scan", "--env.split=base",
                            "--env.env_indices=[0,63]", "--env.render_size=32", "--eval.n_episodes=2",
                            "--eval.batch_size=2", "--eval.use_async_envs=false", "--seed=1000",
+                           "--env.scenes=shared",  # the scenes of that test (made before the pair keying)
                            f"--output_dir={out}"],
                           env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"},
                           capture_output=True, text=True)  # fmt: skip
