@@ -29,10 +29,14 @@ def pair_scene_seed(environment: Environment, seed: int) -> int:
     return int(np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint32)[0])
 
 
-def scene_seed(environment: Environment, seed: int, scenes: str = "pair") -> int:
-    """The seed ``ScanEnv.reset`` gets for trial seed ``seed`` under the ``scenes`` mode."""
+def check_scene_mode(scenes: str) -> None:
     if scenes not in SCENE_MODES:
         raise ValueError(f"`scenes` must be one of {list(SCENE_MODES)}. Got {scenes!r}.")
+
+
+def scene_seed(environment: Environment, seed: int, scenes: str = "pair") -> int:
+    """The seed ``ScanEnv.reset`` gets for trial seed ``seed`` under the ``scenes`` mode."""
+    check_scene_mode(scenes)
     return pair_scene_seed(environment, seed) if scenes == "pair" else int(seed)
 
 

@@ -102,10 +102,9 @@ class ScanEnvConfig(EnvConfig):
             raise ValueError(f"`split` must be 'base' or 'novel'. Got {self.split!r}.")
         if self.robot not in ("panda", "ur5e"):
             raise ValueError(f"`robot` must be 'panda' or 'ur5e'. Got {self.robot!r}.")
-        from gym_scan.scenes import SCENE_MODES
+        from gym_scan.scenes import check_scene_mode
 
-        if self.scenes not in SCENE_MODES:
-            raise ValueError(f"`scenes` must be one of {list(SCENE_MODES)}. Got {self.scenes!r}.")
+        check_scene_mode(self.scenes)
         from gym_scan import ENV_IDS
         from gym_scan.env import OBS_TYPES
         from gym_scan.state import environment_state_names

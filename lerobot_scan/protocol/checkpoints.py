@@ -183,10 +183,11 @@ def main(argv: list[str] | None = None) -> int:
     names = [name for name, _, _ in args.set]
     finished = finished_checkpoints(args.train_dir)
     try:  # the sets' demos against the newest checkpoint, before any lerobot-eval starts
-        for _, root, envs in args.set if finished else []:
+        config = check_checkpoint(finished[-1][1]) if finished else None
+        for _, root, envs in args.set if config else []:
             split = set_split(root)
             indices = list(parse_env_indices(envs, len(ENVIRONMENTS[split])))
-            check_demos(check_checkpoint(finished[-1][1]), root, args.task, split, indices, args.shots)
+            check_demos(config, root, args.task, split, indices, args.shots)
     except ValueError as e:
         print(f"scan-checkpoint-eval: error: {e}", file=sys.stderr)
         return 2

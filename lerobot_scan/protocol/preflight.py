@@ -52,8 +52,8 @@ def check_checkpoint(policy_path: Path) -> dict[str, Any]:
 def demo_counts(demo_root: Path) -> Counter[str]:
     """Episodes per task string of a LeRobotDataset, from its episode metadata."""
     files = sorted((Path(demo_root) / "meta" / "episodes").glob("*/*.parquet"))
-    if not (Path(demo_root) / "meta" / "info.json").is_file() or not files:
-        raise ValueError(f"{demo_root} is not a LeRobotDataset (no meta/info.json or meta/episodes/).")
+    if not files:
+        raise ValueError(f"{demo_root} is not a LeRobotDataset (no meta/episodes/).")
     tasks = pd.concat(pd.read_parquet(f, columns=["tasks"]) for f in files)["tasks"]
     return Counter(task for episode_tasks in tasks for task in episode_tasks)
 
