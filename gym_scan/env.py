@@ -192,6 +192,8 @@ class ScanEnv(gym.Env):
         self.observation_space = spaces.Dict(obs)
         self.environment: Environment = get_environment(split, env_index or 0)
         self._renderer: OffscreenRenderer | None = None
+        # (time, qpos, front RGB) of the last observation: render() at the observation's size reuses it.
+        self._last_front: tuple[float, np.ndarray, np.ndarray] | None = None
         self._load(self.environment)
         self._completed = 0
         self.episode_steps = 0  # steps since the last reset
@@ -318,6 +320,10 @@ class ScanEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
+        if self.render_size == self.image_size and self._last_front is not None:
+            time, qpos, front = self._last_front  # the same camera on the same state: the same frame
+            if time == self.data.time and np.array_equal(qpos, self.data.qpos):
+                return front.copy()
         rgb, _ = self.renderer.render(self.data, self._front_cam, self.render_size)
         return rgb
 
@@ -376,6 +382,7 @@ class ScanEnv(gym.Env):
         if self.obs_type != "state":
             if self.render_obs:
                 front, depth = self.renderer.render(self.data, self._front_cam, s, depth=True)
+                self._last_front = (self.data.time, self.data.qpos.copy(), front.copy())
                 aim_camera(self.data, self._crop_cam, self.data.site_xpos[self._tcp])
                 crop, _ = self.renderer.render(self.data, self._crop_cam, s)
             else:

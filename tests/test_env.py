@@ -128,6 +128,23 @@ def test_render_rgb_array() -> None:
     assert gym.make("ScanPickPlace-v0").unwrapped.render() is None
 
 
+def test_render_at_the_image_size_is_the_front_observation_of_the_same_state() -> None:
+    import mujoco
+
+    env = gym.make("ScanPickPlace-v0", render_mode="rgb_array", render_size=48, image_size=48)
+    scan = env.unwrapped
+    obs, _ = env.reset(seed=2)
+    expert = gym_scan.ScriptedExpert(env)
+    for _ in range(5):
+        obs, *_ = env.step(expert.act(obs))
+    fresh, _ = scan.renderer.render(scan.data, scan._front_cam, 48)
+    assert np.array_equal(env.render(), fresh) and np.array_equal(env.render(), obs["pixels"]["front"])
+    scan.data.qpos[scan._arm_qadr[0]] += 0.3  # moved by hand: the frame shows the new state, not the cache
+    mujoco.mj_forward(scan.model, scan.data)
+    fresh, _ = scan.renderer.render(scan.data, scan._front_cam, 48)
+    assert np.array_equal(env.render(), fresh) and not np.array_equal(fresh, obs["pixels"]["front"])
+
+
 @pytest.mark.parametrize("context", ["forkserver", "spawn"])
 def test_async_vector_env_renders_in_workers(context: str) -> None:
     envs = gym.vector.AsyncVectorEnv(

@@ -22,3 +22,27 @@ def test_async_vector_envs_import_gym_scan_in_their_workers():
 def test_env_indices_out_of_range_is_an_error():
     with pytest.raises(ValueError, match="out of range"):
         ScanEnvConfig(split="novel", env_indices=[56]).create_envs(n_envs=1)
+
+
+def test_an_ended_trial_is_frozen_until_the_next_rollout():
+    """LeRobot's FreezeAfterEpisodeEnd: after a trial ends, the vector env replays its last step (no physics,
+    no render) through the autoreset, and a reset carrying NEW_ROLLOUT_OPTION starts the next trial."""
+    from lerobot.envs.utils import NEW_ROLLOUT_OPTION
+
+    vec = ScanEnvConfig(env_indices=[3], image_size=32, max_episode_steps=2).create_envs(n_envs=1)[
+        "ScanPickPlace-v0"
+    ][3]
+    try:
+        vec.reset(seed=[0], options={NEW_ROLLOUT_OPTION: True})
+        action = np.array([[0.5, 0.0, 0.2, 1.0]], dtype=np.float32)
+        vec.step(action)
+        last, _, _, truncated, _ = vec.step(action)
+        assert truncated[0]
+        steps = vec.envs[0].unwrapped.episode_steps
+        replay, reward, _, truncated, _ = vec.step(action)
+        assert truncated[0] and reward[0] == 0 and vec.envs[0].unwrapped.episode_steps == steps
+        assert np.array_equal(replay["agent_pos"], last["agent_pos"])
+        vec.reset(seed=[1], options={NEW_ROLLOUT_OPTION: True})
+        assert vec.envs[0].unwrapped.episode_steps == 0
+    finally:
+        vec.close()

@@ -67,7 +67,8 @@ class ScanEnvConfig(EnvConfig):
         obs_type: "pixels_agent_pos" (cameras + EE state, the paper), "state" (environment state + EE state,
             renders nothing: the state track) or "all".
         render_size: side of the frames of lerobot-eval's rollout videos (it renders 10 episodes per
-            environment); smaller is faster, which matters most in the state track.
+            environment). At ``image_size`` (the default) a frame is the front camera's observation, reused
+            at no cost; any other size renders the scene again at every step of those episodes.
         env_indices: environments of the split to build; None = all of them.
         max_episode_steps: time limit (100 in the paper, supp. Table 4).
         scenes: "pair" (default): trial seeds are keyed on each environment's bowl pair
@@ -80,7 +81,7 @@ class ScanEnvConfig(EnvConfig):
     robot: str = "panda"
     image_size: int = 64
     obs_type: str = "pixels_agent_pos"
-    render_size: int = 256
+    render_size: int = 64
     env_indices: list[int] | None = None
     max_episode_steps: int = 100
     fps: int = 10
@@ -145,6 +146,8 @@ class ScanEnvConfig(EnvConfig):
         self, n_envs: int, use_async_envs: bool = False
     ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         """{task: {env_index: VectorEnv of n_envs copies of that environment}}."""
+        from lerobot.envs.utils import FreezeAfterEpisodeEnd
+
         import gym_scan  # noqa: F401  (registers the ids)
         from gym_scan.bowls import ENVIRONMENTS
         from gym_scan.scenes import PairSceneSeeds
@@ -162,7 +165,10 @@ class ScanEnvConfig(EnvConfig):
                 # "module:id" makes gymnasium import gym_scan first, also inside async worker processes.
                 env_id = f"{self.package_name}:{self.gym_id}"
                 env = gym.make(env_id, disable_env_checker=True, env_index=index, **self.gym_kwargs)
-                return PairSceneSeeds(env) if self.scenes == "pair" else env
+                env = PairSceneSeeds(env) if self.scenes == "pair" else env
+                # rollout() steps a batch until its slowest trial ends: LeRobot's wrapper replays an ended
+                # trial's last step instead of simulating and rendering a discarded autoreset episode.
+                return FreezeAfterEpisodeEnd(env)
 
             return env_cls([make_one] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **extra)
 

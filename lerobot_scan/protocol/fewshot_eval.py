@@ -69,7 +69,7 @@ class FewShotRun:
     max_episode_steps: int = 100
     device: str = "cpu"
     workers: int = 1  # parallel lerobot-eval processes over disjoint environment subsets
-    render_size: int = 256  # side of the rollout videos' frames
+    render_size: int = 64  # side of the rollout videos' frames (the image size: reused observations)
     trained_weights: bool = False  # an EMA checkpoint's trained weights instead of their average (ablation)
     scenes: str = "pair"  # gym_scan.scenes: trial scenes keyed on the bowl pair, or "shared" by all envs
 
@@ -224,8 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--render-size",
         type=int,
-        default=256,
-        help="side of the rollout videos (10 per env); smaller is faster",
+        default=64,
+        help="side of the rollout videos (10 per env); at the policy's image size (64) the frames are its "
+        "front-camera observations, free; another size renders every step of those trials again",
     )
     p.add_argument(
         "--scenes",
