@@ -12,6 +12,8 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from lerobot_scan.protocol.provenance import FIELDS as PROVENANCE
+
 pytestmark = pytest.mark.slow
 
 BIN = Path(sys.executable).parent
@@ -73,6 +75,11 @@ def test_train_then_eval(collected, tmp_path):
     proc = subprocess.run(more, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=600)
     assert proc.returncode != 0 and "holds 2 episodes, not 3" in proc.stderr
     assert results["scenes"] == "pair"  # the default: each trial's scene keyed on the env's bowl pair
+    robot = json.loads((collected / "meta" / "info.json").read_text())["robot_type"]
+    assert {k: results[k] for k in PROVENANCE} == {  # what a reader needs, without parsing paths
+        "policy_type": "scan", "obs_type": "images", "demo_robot": robot, "checkpoint_step": 2,
+        "ema": False, "train_dataset": "local/scan_pp_novel_panda", "fine_tuned": False,
+    }  # fmt: skip
     shared = [*fewshot, "--scenes=shared"]  # a rerun under the old scenes must not reuse this one
     proc = subprocess.run(shared, cwd=tmp_path, env=ENV, capture_output=True, text=True)
     assert proc.returncode == 2 and "played with --scenes pair, not shared" in proc.stderr
@@ -176,6 +183,7 @@ def test_state_track_trains_and_evaluates_every_type(policy_type, collected_stat
     assert "--env.obs_type=state" in out
     results = json.loads((out_dir / "results.json").read_text())
     assert results["shots"]["2"]["n_envs"] == 2 and results["swapped_demos"]
+    assert results["policy_type"] == type_name and results["obs_type"] == "state"
     if type_name in ("scan", "tanet"):  # the two that attend: SCAN per demo, TANet over the fused demos
         vis = tmp_path / "vis"
         run([str(BIN / "scan-visualize"), f"--policy-path={ckpt}", f"--demo-root={collected_state}",

@@ -82,6 +82,8 @@ def test_scan_export_card_carries_the_measured_meta_test(tmp_path, capsys):
     )
     assert "(mean ± std over 56 environments x 20 trials); by target slot: front" in text
     assert ModelCard(text).data.library_name == "lerobot"
+    provenance = json.loads((dst / "provenance.json").read_text())  # what results.json records of it
+    assert provenance["policy_type"] == "scan" and provenance["checkpoint_step"] == 3000
     assert export([str(SHIPPED), str(tmp_path / "x"), "--results", str(tmp_path / "missing.json")]) == 2
     assert "missing.json" in capsys.readouterr().err and not (tmp_path / "x").exists()
 

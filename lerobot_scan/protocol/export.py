@@ -3,7 +3,8 @@
 The folder keeps what `from_pretrained` and `lerobot-eval --policy.path=...` read (config.json,
 model.safetensors, the processor files) and drops what ties it to the training machine: `train_config.json`
 (dataset paths, output dir) and the training demo dataset in config.json (`demo_root`, `demo_repo_id`:
-demonstrations are given at evaluation, `--policy.demo_root=...`). A checkpoint trained with
+demonstrations are given at evaluation, `--policy.demo_root=...`). What results need of it (step, training
+dataset id, EMA; :mod:`lerobot_scan.protocol.provenance`) goes to `provenance.json`. A checkpoint trained with
 ``--policy.ema_decay`` is exported with the EMA of its weights as the weights (what it evaluates). A model
 card README.md states the training data, command and meta-test result given with ``--card-json``, the
 measured meta-test from a ``scan-fewshot-eval`` results.json with ``--results``; ``--push-to-hub ORG/NAME``
@@ -26,6 +27,7 @@ from safetensors.torch import load_file, save_file
 
 from lerobot_scan.policies.common import card as card_sections
 from lerobot_scan.policies.common import ema
+from lerobot_scan.protocol.provenance import PROVENANCE_FILE, checkpoint_provenance
 
 KEPT = ("config.json", "model.safetensors")
 
@@ -67,6 +69,7 @@ def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] |
     for path in src.iterdir():
         if path.name in KEPT or path.name.startswith("policy_"):  # processors: policy_*.json/.safetensors
             shutil.copy2(path, partial / path.name)
+    provenance = checkpoint_provenance(src)
     config = json.loads((partial / "config.json").read_text())
     # No path of the training machine: the demos are given at evaluation and the folder is its own source.
     config["demo_root"] = config["demo_repo_id"] = config["pretrained_path"] = None
@@ -74,6 +77,8 @@ def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] |
         weights = partial / "model.safetensors"
         save_file(ema.bake(load_file(weights)), weights, metadata={"format": "pt"})
         config["ema_decay"] = 0.0
+    provenance["ema"] = provenance.pop("has_ema", False)  # the weights are what evaluates: the EMA if any
+    (partial / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=4) + "\n")
     (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
     (partial / "README.md").write_text(model_card(config, card, results))
     shutil.rmtree(dst, ignore_errors=True)

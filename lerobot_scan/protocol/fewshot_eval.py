@@ -34,6 +34,7 @@ from gym_scan.bowls import ENVIRONMENTS, get_environment, reverse_environment
 from gym_scan.collect import parse_env_indices
 from gym_scan.scenes import SCENE_MODES
 from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
+from lerobot_scan.protocol.provenance import result_provenance
 from lerobot_scan.protocol.report import format_mean_std, summarize_eval_info, write_json_atomic
 from lerobot_scan.protocol.swap import write_swapped_demos
 
@@ -259,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"scan-fewshot-eval: error: {e}", file=sys.stderr)
         return 2
+    demo_robot_root = args.demo_root
     if args.swap_demos:
         args.demo_root = write_swapped_demos(
             args.demo_root, args.output_dir / "swapped_demos", args.task, args.split
@@ -273,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         "swapped_demos": args.swap_demos,
         "trained_weights": args.trained_weights,
         "scenes": args.scenes,
+        **result_provenance(args.policy_path, demo_robot_root, args.trained_weights),
         "shots": {},
     }
     run = FewShotRun(

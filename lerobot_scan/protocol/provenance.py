@@ -1,0 +1,70 @@
+"""What a result was measured on, as top-level fields of every results.json: which policy (type, observation
+type, checkpoint step, EMA or trained weights, training data, fine-tuned or not) conditioned on which robot's
+demos. `scan-table` and any reader tell cells apart by these fields, not by parsing paths.
+
+A `lerobot-train` checkpoint (``.../checkpoints/<step>/pretrained_model``) gives its step by its folder and
+its training data by ``train_config.json``; a `scan-export` folder has neither, so `scan-export` writes them
+to :data:`PROVENANCE_FILE` beside the weights.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+PROVENANCE_FILE = "provenance.json"
+FIELDS = ("policy_type", "obs_type", "demo_robot", "checkpoint_step", "ema", "train_dataset", "fine_tuned")
+_STEP = re.compile(r"checkpoints/(\d+)/pretrained_model/?$")
+
+
+def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
+    """Policy type, observation type, step, whether it carries an EMA, training dataset and whether it was
+    fine-tuned from another policy, of a pretrained_model folder (None where the folder does not say)."""
+    policy_path = Path(policy_path)
+    exported = policy_path / PROVENANCE_FILE
+    if exported.is_file():
+        return json.loads(exported.read_text())
+    config = json.loads((policy_path / "config.json").read_text())
+    step = _STEP.search(policy_path.resolve().as_posix())  # resolve: checkpoints/last links to the step
+    train_dataset, fine_tuned = None, None
+    train_config_path = policy_path / "train_config.json"
+    if train_config_path.is_file():
+        train_config = json.loads(train_config_path.read_text())
+        dataset = train_config.get("dataset") or {}
+        train_dataset = dataset.get("repo_id")  # not root: a path of the training machine
+        # A resumed run points pretrained_path at its own checkpoint; a fine-tune at another run's.
+        start = (train_config.get("policy") or {}).get("pretrained_path")
+        output_dir = train_config.get("output_dir")
+        fine_tuned = bool(start) and not (output_dir and Path(start).as_posix().startswith(output_dir))
+    return {
+        "policy_type": config.get("type"),
+        "obs_type": config.get("obs_type", "images"),
+        "checkpoint_step": int(step.group(1)) if step else None,
+        "has_ema": float(config.get("ema_decay") or 0) > 0,
+        "train_dataset": train_dataset,
+        "fine_tuned": fine_tuned,
+    }
+
+
+def demo_robot(demo_root: Path) -> str | None:
+    """The robot of a demo dataset (``robot_type`` of its info.json, written by `gym-scan-collect`)."""
+    info = Path(demo_root) / "meta" / "info.json"
+    return json.loads(info.read_text()).get("robot_type") if info.is_file() else None
+
+
+def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool) -> dict[str, Any]:
+    """The :data:`FIELDS` of a result of ``policy_path`` conditioned on demos from ``demo_root``; ``ema`` is
+    True when the weights' average is what was evaluated (an exported EMA policy has it baked in)."""
+    ckpt = checkpoint_provenance(policy_path)
+    ema = ckpt.get("ema", ckpt.get("has_ema", False) and not trained_weights)
+    return {
+        "policy_type": ckpt["policy_type"],
+        "obs_type": ckpt["obs_type"],
+        "demo_robot": demo_robot(demo_root),
+        "checkpoint_step": ckpt["checkpoint_step"],
+        "ema": bool(ema),
+        "train_dataset": ckpt["train_dataset"],
+        "fine_tuned": ckpt["fine_tuned"],
+    }

@@ -1,0 +1,72 @@
+"""Give every committed results.json the provenance fields new runs record (lerobot_scan.protocol.provenance).
+
+Results written before the fields existed name their checkpoint and demos only by path, mostly of folders
+that are not in the repo (outputs/). The rules read those paths once, here, so no reader has to:
+
+- policy_type: the shipped folder's provenance.json, else ``train_<type>`` in the path, else ``bc_``/``scan``;
+- obs_type: "state" for paths under a state folder (``data/state``, ``state_track``, ``*_state``);
+- demo_robot: "ur5e" or "panda" in the demo folder's name (the swap control's copy keeps it);
+- checkpoint_step: ``checkpoints/<step>/``; None for ``checkpoints/last`` (its step was not recorded);
+- ema: True for runs of an ``*_ema`` output folder that evaluated the average (every EMA run lives in one);
+- train_dataset: None (the training command is in each results README), fine_tuned: False (none was).
+
+Each backfilled file gets ``"provenance_backfilled": true``; a file that has the fields is left alone.
+
+    python tools/backfill_provenance.py results
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+from lerobot_scan.protocol.provenance import FIELDS, PROVENANCE_FILE
+from lerobot_scan.protocol.report import write_json_atomic
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def inferred(results: dict) -> dict:
+    policy, demos = results["policy_path"], results["demo_root"]
+    shipped = ROOT / policy / PROVENANCE_FILE
+    if shipped.is_file():
+        fields = json.loads(shipped.read_text())
+    else:
+        typed = re.search(r"train_([a-z]+)/", policy)
+        step = re.search(r"checkpoints/(\d+)/", policy)
+        ema_run = re.search(r"_ema/", policy) is not None and not results.get("trained_weights")
+        fields = {
+            "policy_type": typed.group(1) if typed else ("bc" if "/bc_" in policy else "scan"),
+            "obs_type": "state" if re.search(r"state", policy) else "images",
+            "checkpoint_step": int(step.group(1)) if step else None,
+            "ema": ema_run,
+            "train_dataset": None,
+            "fine_tuned": False,
+        }
+    robot = re.search(r"(ur5e|panda)", Path(demos).name) or re.search(r"(ur5e|panda)", demos)
+    fields["demo_robot"] = robot.group(1) if robot else None
+    return {key: fields.get(key) for key in FIELDS}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("folder", type=Path)
+    args = p.parse_args(argv)
+    done = 0
+    for path in sorted(args.folder.rglob("results.json")):
+        results = json.loads(path.read_text())
+        if "policy_path" not in results or all(key in results for key in FIELDS):
+            continue
+        head = {k: v for k, v in results.items() if k != "shots"}
+        fields = {**inferred(results), "provenance_backfilled": True}
+        write_json_atomic(path, {**head, **fields, "shots": results.get("shots", {})})
+        done += 1
+        print(f"{path}: {fields}")
+    print(f"backfilled {done} results.json")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
