@@ -21,6 +21,7 @@ Two tracks run by default (`--track both`):
   novel environments and demos (71 % on all 56: results/perception/), then the shipped image BC
   `checkpoints/bc_pp_image` (BC from the cameras alone) on the 4 base environments it was trained on.
 
+It ends in one page, `<output-dir>/report.html` (`scan-report` over all of it), whose path it prints last.
 Every step is skipped when its output is already complete, so an interrupted run continues where it stopped.
 `--scale cpu` is the recipe of the first real image run reported in the README (about an hour on 2 cores).
 
@@ -264,9 +265,13 @@ def main(argv: list[str] | None = None) -> int:
         ]
         if args.task == "pp":
             lines += shipped_image_bc(out / "images", out / "images" / "data" / "pp_base_panda")
+    # One page of it all (tables, per-environment bars, rollouts beside their demos, the swap control).
+    page = out / "report.html"
+    run([console_script("scan-report"), str(out), f"--out={page}"], out / "logs" / "report.log")
     minutes = (time.time() - start) / 60
     print(f"\n[pipeline] finished in {minutes:.1f} min")
     print("\n".join(lines))
+    print(f"\nreport: {page}")
     return 0
 
 

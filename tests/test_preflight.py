@@ -68,3 +68,19 @@ def test_missing_demos_stop_the_meta_test_in_one_line(state_demos, tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "novel/03 (0)" in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "eval").exists()
+
+
+@pytest.mark.parametrize("command", ["scan-visualize", "scan-robustness"])
+def test_the_other_protocol_commands_check_before_they_start(command, state_demos, tmp_path):
+    """scan-visualize (demos of its env) and scan-robustness (the checkpoints; it collects its own demos)."""
+    out = tmp_path / "out"
+    args = {
+        "scan-visualize": [f"--policy-path={STATE_CKPT}", f"--demo-root={state_demos}", "--env-index=3",
+                           "--n-demos=1", f"--output-dir={out}"],
+        "scan-robustness": [f"--policy=scan={STATE_CKPT}", f"--policy=bad={tmp_path}", "--k=1",
+                            f"--output-dir={out}"],
+    }[command]  # fmt: skip
+    proc = subprocess.run([str(BIN / command), *args], capture_output=True, text=True, timeout=120)
+    expected = "novel/03 (0)" if command == "scan-visualize" else "not a pretrained_model folder"
+    assert proc.returncode == 2 and expected in proc.stderr, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and not out.exists()

@@ -18,7 +18,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gym_scan.bowls import get_environment
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun, console_script
+from lerobot_scan.protocol.preflight import check_checkpoint
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
 
 TASK_FLAGS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
@@ -89,6 +91,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-episode-steps", type=int, default=100)
     p.add_argument("--output-dir", type=Path, default=Path("outputs/robustness"))
     args = p.parse_args(argv)
+    try:  # before any demo is collected or process started: one line naming the problem, exit 2
+        get_environment(args.split, args.env_index)
+        for _, path in args.policy:
+            check_checkpoint(path)
+    except ValueError as e:
+        print(f"scan-robustness: error: {e}", file=sys.stderr)
+        return 2
 
     results: dict[str, Any] = {
         "task": args.task, "split": args.split, "env_index": args.env_index, "robot": args.robot,

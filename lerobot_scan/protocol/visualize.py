@@ -25,8 +25,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from gym_scan.bowls import get_environment
 from gym_scan.render_demo import write_mp4
+from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 from lerobot_scan.protocol.report import write_json_atomic
+from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
 
 STAGE_COLOURS = [
     "#9e9e9e",
@@ -226,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policy-path", required=True, type=Path)
     p.add_argument("--demo-root", required=True, type=Path)
     p.add_argument("--demo-repo-id", default=None)
-    p.add_argument("--task", default="ScanPickPlace-v0")
+    p.add_argument("--task", default="ScanPickPlace-v0", choices=sorted(TASK_OF_GYM_ID))
     p.add_argument("--split", default="novel", choices=["base", "novel"])
     p.add_argument("--env-index", type=int, default=0)
     p.add_argument("--n-demos", type=int, default=5)
@@ -234,6 +237,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-episode-steps", type=int, default=100)
     p.add_argument("--output-dir", type=Path, default=Path("outputs/visualize"))
     args = p.parse_args(argv)
+    try:  # before the policy loads: one line naming the problem, exit 2
+        config = check_checkpoint(args.policy_path)
+        get_environment(args.split, args.env_index)
+        check_demos(config, args.demo_root, args.task, args.split, [args.env_index], args.n_demos)
+    except ValueError as e:
+        print(f"scan-visualize: error: {e}", file=sys.stderr)
+        return 2
 
     rec = record_playout(args.policy_path, args.task, args.split, args.env_index, args.demo_root,
                          args.demo_repo_id, args.n_demos, args.seed, args.max_episode_steps)  # fmt: skip
