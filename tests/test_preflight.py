@@ -84,3 +84,16 @@ def test_the_other_protocol_commands_check_before_they_start(command, state_demo
     expected = "novel/03 (0)" if command == "scan-visualize" else "not a pretrained_model folder"
     assert proc.returncode == 2 and expected in proc.stderr, proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and not out.exists()
+
+
+def test_a_truncated_or_missing_data_file_is_named(state_demos, tmp_path):
+    config = check_checkpoint(STATE_CKPT)
+    bad = tmp_path / "demos"
+    shutil.copytree(state_demos, bad)
+    data = sorted((bad / "data").rglob("*.parquet"))[0]
+    data.write_bytes(data.read_bytes()[:-100])  # the footer is gone
+    with pytest.raises(ValueError, match="is not a readable parquet file"):
+        check_demos(config, bad, "ScanPickPlace-v0", "novel", [0], 1)
+    data.unlink()
+    with pytest.raises(ValueError, match=r"lacks data/chunk-000/file-000\.parquet"):
+        check_demos(config, bad, "ScanPickPlace-v0", "novel", [0], 1)

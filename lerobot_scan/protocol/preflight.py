@@ -58,6 +58,30 @@ def demo_counts(demo_root: Path) -> Counter[str]:
     return Counter(task for episode_tasks in tasks for task in episode_tasks)
 
 
+def check_dataset_files(demo_root: Path, info: dict[str, Any], video_keys: list[str]) -> None:
+    """Every data file the episodes point at exists with a readable parquet footer (a truncated copy has
+    none), and so does every video file of ``video_keys``."""
+    import pyarrow.parquet as pq
+
+    root = Path(demo_root)
+    files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
+    sources = [("data", info["data_path"], {})]
+    sources += [(f"videos/{key}", info["video_path"], {"video_key": key}) for key in video_keys]
+    columns = [f"{prefix}/{c}" for prefix, _, _ in sources for c in ("chunk_index", "file_index")]
+    episodes = pd.concat(pd.read_parquet(f, columns=columns) for f in files)
+    for prefix, template, extra in sources:
+        pairs = episodes[[f"{prefix}/chunk_index", f"{prefix}/file_index"]].drop_duplicates()
+        for chunk, file in pairs.itertuples(index=False):
+            path = root / template.format(chunk_index=int(chunk), file_index=int(file), **extra)
+            if not path.is_file():
+                raise ValueError(f"The demo dataset {root} lacks {path.relative_to(root)}: recollect it.")
+            if prefix == "data":
+                try:
+                    pq.read_metadata(path)
+                except Exception as e:  # pyarrow's own error types for a truncated or foreign file
+                    raise ValueError(f"{path} is not a readable parquet file ({e}): recollect it.") from None
+
+
 def check_demos(
     config: dict[str, Any], demo_root: Path, gym_id: str, split: str, env_indices: list[int], shots: int
 ) -> None:
@@ -68,7 +92,8 @@ def check_demos(
     info_path = Path(demo_root) / "meta" / "info.json"
     if not info_path.is_file():
         raise ValueError(f"{demo_root} is not a LeRobotDataset (no meta/info.json).")
-    features = json.loads(info_path.read_text())["features"]
+    info = json.loads(info_path.read_text())
+    features = info["features"]
     if config.get("obs_type") == "state":
         keys = [config.get("env_state_key", "observation.environment_state")]
     else:
@@ -80,6 +105,7 @@ def check_demos(
                 f"The demo dataset {demo_root} has no {key!r}, which this {config.get('obs_type', 'images')} "
                 f"policy reads from its demos (it has {sorted(features)})."
             )
+    check_dataset_files(demo_root, info, [k for k in keys if features[k].get("dtype") == "video"])
     counts = demo_counts(demo_root)
     task = get_task(TASK_OF_GYM_ID[gym_id])
     short = []
