@@ -183,7 +183,9 @@ def main() -> None:
     if args.policy_path is not None:
         from lerobot.policies.factory import get_policy_class
 
-        import lerobot_scan  # noqa: F401  (registers the policy types)
+        import lerobot_scan
+
+        lerobot_scan.register()  # the policy types, for LeRobot's factories
 
         kind = json.loads((args.policy_path / "config.json").read_text())["type"]
         policy = get_policy_class(kind).from_pretrained(args.policy_path)

@@ -1,11 +1,31 @@
 """LeRobot plugin of the SCAN project: demo-conditioned policies (SCAN and the baselines) and the ``scan`` env
-config. Importing it registers every config with LeRobot (``--policy.type=scan``, ``--env.type=scan``)."""
+config. :func:`register` imports every config, which registers it with LeRobot (``--policy.type=scan``,
+``--env.type=scan``); LeRobot's plugin discovery calls it through :mod:`lerobot_policy_scan`.
 
-from lerobot_scan.envs import ScanEnvConfig
-from lerobot_scan.policies.bc import BCConfig
-from lerobot_scan.policies.metabc import MetaBCConfig
-from lerobot_scan.policies.scan import ScanConfig
-from lerobot_scan.policies.tanet import TANetConfig
-from lerobot_scan.policies.taskemb import TaskEmbConfig
+The configs are imported on first use (``lerobot_scan.ScanConfig``), not with the package, so the protocol
+commands' pre-flight checks answer before torch and LeRobot are loaded."""
 
-__all__ = ["BCConfig", "MetaBCConfig", "ScanConfig", "ScanEnvConfig", "TANetConfig", "TaskEmbConfig"]
+from importlib import import_module
+from typing import Any
+
+_CONFIGS = {
+    "BCConfig": "lerobot_scan.policies.bc",
+    "MetaBCConfig": "lerobot_scan.policies.metabc",
+    "ScanConfig": "lerobot_scan.policies.scan",
+    "TANetConfig": "lerobot_scan.policies.tanet",
+    "TaskEmbConfig": "lerobot_scan.policies.taskemb",
+    "ScanEnvConfig": "lerobot_scan.envs",
+}
+__all__ = [*_CONFIGS, "register"]
+
+
+def register() -> None:
+    """Register every policy config and the ``scan`` env config with LeRobot (idempotent)."""
+    for module in dict.fromkeys(_CONFIGS.values()):
+        import_module(module)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _CONFIGS:
+        return getattr(import_module(_CONFIGS[name]), name)
+    raise AttributeError(f"module 'lerobot_scan' has no attribute {name!r}")

@@ -24,13 +24,15 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import nn
 from torch.func import functional_call
 
-import lerobot_scan  # noqa: F401  (registers every policy type)
+import lerobot_scan
 from lerobot_scan.policies.metabc.modeling_metabc import DAMLAdaptationLoss, MetaBCPolicy, adapt_parameters
 from lerobot_scan.policies.scan.modeling_scan import StageConsciousAttention
 from lerobot_scan.policies.tanet.modeling_tanet import TANetDemoModule
 from lerobot_scan.policies.taskemb.modeling_taskemb import TaskEmbDemoModule, first_last_frames
 from lerobot_scan.synthetic import DEPTH_KEY, RGB_KEY
 from lerobot_scan.training import TrainingSetup, make_training_setup
+
+lerobot_scan.register()  # every policy type, for LeRobot's factories
 
 dataset_root = scan_tests.dataset_root  # SCAN's module-scoped synthetic dataset fixture, reused
 single_step_obs = scan_tests.single_step_obs

@@ -21,12 +21,13 @@ from lerobot.envs.utils import preprocess_observation
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
 import gym_scan  # noqa: F401  (registers the env ids)
-import lerobot_scan  # noqa: F401  (registers the policy types)
+import lerobot_scan
 from gym_scan.scenes import SCENE_MODES, scene_seed
 from lerobot_scan.envs import ScanEnvConfig
 
 
 def main() -> None:
+    lerobot_scan.register()  # every policy type, for LeRobot's factories
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy-path", type=Path, required=True)
     p.add_argument("--demo-root", type=Path, required=True)

@@ -21,10 +21,11 @@ import torch
 from lerobot.datasets import LeRobotDataset
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
-import lerobot_scan  # noqa: F401  (registers the policy types)
+import lerobot_scan
 
 
 def main() -> None:
+    lerobot_scan.register()  # every policy type, for LeRobot's factories
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy-path", type=Path, required=True)
     p.add_argument("--root", type=Path, required=True, help="dataset whose episodes are replayed")

@@ -42,7 +42,7 @@ def check_checkpoint(policy_path: Path) -> dict[str, Any]:
             f"{', '.join(POLICY_TYPES)}."
         )
     try:
-        with safe_open(str(weights), framework="pt") as f:
+        with safe_open(str(weights), framework="numpy") as f:  # the header only; no torch import
             f.keys()
     except Exception as e:  # safetensors raises its own error types for a truncated or foreign file
         raise ValueError(f"{weights} is not a readable safetensors file ({e}): re-export it.") from None

@@ -56,9 +56,11 @@ def record_playout(
     from lerobot.policies.factory import make_policy, make_pre_post_processors
     from lerobot.scripts.lerobot_eval import rollout
 
+    import lerobot_scan
     from lerobot_scan.envs.configs import ScanEnvConfig
     from lerobot_scan.policies.common.demos import subsample_indices
 
+    lerobot_scan.register()  # every policy type, for PreTrainedConfig.from_pretrained
     cfg = PreTrainedConfig.from_pretrained(policy_path)
     if not hasattr(cfg, "n_demos"):
         raise ValueError(f"{policy_path} holds a {cfg.type!r} policy, not a demo-conditioned one.")
