@@ -31,6 +31,7 @@ from lerobot.utils.constants import OBS_STATE
 from torch import Tensor, nn
 
 from gym_scan.dataset import ENV_STATE_KEY
+from gym_scan.scene import CUBE_REGION
 from lerobot_scan.policies.common.config import PRESETS
 from lerobot_scan.policies.common.visual import POOLINGS, VisualHead, random_shift
 
@@ -39,11 +40,14 @@ TARGETS = {"cube": ("cube_x", "cube_y"), "front bowl": ("front_bowl_x", "front_b
 CAMERAS = {"front": "observation.images.front", "crop": "observation.images.crop"}
 DEPTH = "observation.images.depth"
 NEAR_M = 0.05  # "near" frames: the TCP within 5 cm (xy) of the resting cube, the final approach of a grasp
+# "by the bowls": the resting cube in the quarter of its region nearest the bowls, where image SCAN fails
+BY_BOWLS_Y = CUBE_REGION.high[1] - (CUBE_REGION.high[1] - CUBE_REGION.low[1]) / 4
 
 
 def load(root: Path, repo_id: str) -> dict[str, Tensor | np.ndarray]:
     """Every frame of the dataset: uint8 images, the target labels (m), episode index, resting-cube mask and
-    near mask (resting, TCP within ``NEAR_M`` of the cube in xy)."""
+    near mask (resting, TCP within ``NEAR_M`` of the cube in xy) and by-the-bowls mask (resting, cube y above
+    ``BY_BOWLS_Y``)."""
     ds = LeRobotDataset(repo_id, root=root)
     names = ds.meta.features[ENV_STATE_KEY]["names"]
     cols = [names.index(n) for pair in TARGETS.values() for n in pair]
@@ -66,18 +70,21 @@ def load(root: Path, repo_id: str) -> dict[str, Tensor | np.ndarray]:
     data: dict[str, Tensor | np.ndarray] = {key: torch.stack(v) for key, v in frames.items()}
     labels = state[:, cols].astype(np.float32)
     near = resting & (np.linalg.norm(np.stack(tcps) - labels[:, :2], axis=1) < NEAR_M)
-    data.update(labels=labels, episode=episode, resting=resting, near=near)
+    by_bowls = resting & (labels[:, 1] > BY_BOWLS_Y)
+    data.update(labels=labels, episode=episode, resting=resting, near=near, by_bowls=by_bowls)
     return data
 
 
 def errors_cm(
-    pred: np.ndarray, labels: np.ndarray, resting: np.ndarray, near: np.ndarray
+    pred: np.ndarray, labels: np.ndarray, resting: np.ndarray, near: np.ndarray, by_bowls: np.ndarray
 ) -> dict[str, float]:
-    """Mean xy distance (cm) per target; the cube over resting frames, and over the near ones of those."""
+    """Mean xy distance (cm) per target; the cube over resting frames, and over the near and the
+    by-the-bowls ones of those."""
     dist = {name: np.linalg.norm(pred[:, 2 * j : 2 * j + 2] - labels[:, 2 * j : 2 * j + 2], axis=1)
             for j, name in enumerate(TARGETS)}  # fmt: skip
     out = {name: float(100 * (d[resting] if name == "cube" else d).mean()) for name, d in dist.items()}
-    out["cube near"] = float(100 * dist["cube"][near].mean()) if near.any() else float("nan")
+    for name, mask in (("cube near", near), ("cube by bowls", by_bowls)):
+        out[name] = float(100 * dist["cube"][mask].mean()) if mask.any() else float("nan")
     return out
 
 
@@ -175,7 +182,8 @@ def main() -> None:
     train, test = np.flatnonzero(~test_mask), np.flatnonzero(test_mask)
     if len(train) == 0 or len(test) == 0:
         raise SystemExit(f"need episodes on both sides of the split (--holdout {args.holdout})")
-    labels, masks = data["labels"][test], (data["resting"][test], data["near"][test])
+    labels = data["labels"][test]
+    masks = (data["resting"][test], data["near"][test], data["by_bowls"][test])
     results = {
         "mean": errors_cm(np.broadcast_to(data["labels"][train].mean(0), labels.shape), labels, *masks)
     }
@@ -205,7 +213,7 @@ def main() -> None:
     mode = f"frozen encoders of {args.policy_path}" if policy else f"fresh {heads}, {args.steps} steps"
     n_train, n_test = len(np.unique(data["episode"][train])), len(np.unique(data["episode"][test]))
     print(f"{args.repo_id}: {n_train} training / {n_test} held-out episodes, {len(test)} frames; {mode}")
-    columns = (*TARGETS, "cube near")
+    columns = (*TARGETS, "cube near", "cube by bowls")
     print(
         f"{'read-out from':<14} " + " ".join(f"{t + ' cm':>14}" for t in columns) + f" {'x mean (cube)':>14}"
     )

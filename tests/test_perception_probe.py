@@ -39,6 +39,7 @@ def check(result: Path, sources: set[str]) -> dict:
     for source in errors.values():
         for target in ("cube", "front bowl", "rear bowl", "cube near"):  # every playout nears the cube
             assert math.isfinite(source[target]) and 0 <= source[target] < 50
+        assert "cube by bowls" in source  # NaN when no held-out cube started in that quarter
     assert errors["mean"]["cube"] > 0.5  # the cube moves between episodes: the mean is no answer
     return errors
 
