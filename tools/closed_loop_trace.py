@@ -39,8 +39,12 @@ def main() -> None:
     p.add_argument(
         "--every", type=int, default=3, help="print every n-th step (and every closed-gripper step)"
     )
+    p.add_argument("--frames", type=Path, default=None, help="save the cameras at --frame-steps to this PNG")
+    p.add_argument("--frame-steps", default="0,6,9,12,18", help="steps shown in --frames")
     args = p.parse_args()
     torch.set_num_threads(1)
+    frame_steps = [int(t) for t in args.frame_steps.split(",")]
+    shots: list[tuple[int, np.ndarray, np.ndarray]] = []
 
     config = json.loads((args.policy_path / "config.json").read_text())
     policy = get_policy_class(config["type"]).from_pretrained(args.policy_path)
@@ -61,6 +65,8 @@ def main() -> None:
         with torch.inference_mode():
             action = post(policy.select_action(batch))[0].numpy()
         cube = scan.object_positions()["cube"]
+        if args.frames is not None and t in frame_steps and "pixels" in obs:
+            shots.append((t, obs["pixels"]["front"], obs["pixels"]["crop"]))
         if t % args.every == 0 or action[3] < 0.5:
             gap = 100 * np.linalg.norm(scan.tcp_pos[:2] - cube[:2])
             print(f"{t:3d} command {np.round(action, 3)} tcp {np.round(scan.tcp_pos, 3)} "
@@ -69,6 +75,28 @@ def main() -> None:
         if terminated or truncated:
             break
     print(f"success: {info['is_success']}, stages: {info['stages_completed']}")
+    if shots:
+        save_frames(shots, args.frames, scan.task_description)
+
+
+def save_frames(shots: list[tuple[int, np.ndarray, np.ndarray]], path: Path, title: str) -> None:
+    """Front (top row) and crop (bottom row) observations of the chosen steps, as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(shots), figsize=(1.8 * len(shots), 3.8), squeeze=False)
+    for column, (t, front, crop) in enumerate(shots):
+        for row, image in enumerate((front, crop)):
+            axes[row][column].imshow(image)
+            axes[row][column].axis("off")
+        axes[0][column].set_title(f"step {t}", fontsize=8)
+    fig.suptitle(title, fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
