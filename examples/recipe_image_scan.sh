@@ -7,7 +7,8 @@
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
 # Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
-# lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags).
+# lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
+# saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
@@ -21,6 +22,13 @@ TRIALS=${TRIALS:-20}
 CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
 EXTRA=${EXTRA:-}
+HUE=${HUE:-0}
+AUG=()
+if [ "$HUE" != 0 ]; then
+  # Hue and saturation only: both leave the grey depth image as it is (brightness and contrast would not).
+  AUG=(--dataset.image_transforms.enable=true --dataset.image_transforms.max_num_transforms=2
+       "--dataset.image_transforms.tfs={\"hue\": {\"type\": \"ColorJitter\", \"kwargs\": {\"hue\": [-$HUE, $HUE]}}, \"saturation\": {\"type\": \"ColorJitter\", \"kwargs\": {\"saturation\": [0.5, 1.5]}}}")
+fi
 NOVEL_VAL=3,7,18,22,33,37,48,52  # one novel env per target bowl, 4 front + 4 rear targets
 BASE_VAL=0,10,21,23,46,63,77,98  # base envs of training (held-out trial seeds): 4 front, 4 rear, one pair
 COLLECT="$BIN/gym-scan-collect --task pp --env-indices all --workers 2"
@@ -44,7 +52,7 @@ train() {
     # shellcheck disable=SC2086
     $BIN/lerobot-train --policy.type=scan --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
       --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 \
-      --policy.ema_decay="$EMA" $EXTRA \
+      --policy.ema_decay="$EMA" "${AUG[@]}" $EXTRA \
       --policy.demo_root=$DATA/pp_base_ur5e --policy.demo_repo_id=local/scan_pp_base_ur5e \
       --dataset.repo_id=local/scan_pp_base_panda_dart --dataset.root=$DATA/pp_base_panda_dart \
       --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed=1 \
