@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Image SCAN on 2 CPU cores: the recipe of image BC that grasps (examples/recipe_image_bc.sh: auxiliary
 # position loss, vision lr 1e-3, no dropout, windows of 8) on all 110 base environments with UR5e demos,
-# evaluating the EMA of the weights (EMA=0: the trained weights), validated on base and novel environments,
-# meta-tested on the 56 novel ones with scenes keyed on each environment's bowl pair. Every step resumes.
+# validated on base and novel environments, meta-tested on the 56 novel ones with scenes keyed on each
+# environment's bowl pair. The defaults are the run of checkpoints/scan_pp_image (10 playouts per env, 4,000
+# steps, no EMA): recipe v2 (EMA=0.999 EPISODES=20) fits the base envs better and generalises worse
+# (results/image_track/). Every step resumes; a DATA folder collected with other knobs is refused, not reused.
 # Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
 # Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
@@ -15,9 +17,9 @@ export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2
 BIN=.venv/bin
 DATA=${DATA:-data/images}
 OUT=${OUT:-outputs/images/scan_pp}
-STEPS=${STEPS:-6000}
-EPISODES=${EPISODES:-20}
-EMA=${EMA:-0.999}  # the trained weights' closed-loop success swings; their average far less (state track)
+STEPS=${STEPS:-4000}
+EPISODES=${EPISODES:-10}
+EMA=${EMA:-0}  # >0: train an EMA of the weights and evaluate it (steadier in the state track; see above)
 TRIALS=${TRIALS:-20}
 CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
