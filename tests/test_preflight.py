@@ -4,6 +4,7 @@ commands in one line with exit 2, before any `lerobot-eval` starts."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -97,3 +98,32 @@ def test_a_truncated_or_missing_data_file_is_named(state_demos, tmp_path):
     data.unlink()
     with pytest.raises(ValueError, match=r"lacks data/chunk-000/file-000\.parquet"):
         check_demos(config, bad, "ScanPickPlace-v0", "novel", [0], 1)
+
+
+def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state_demos, tmp_path):
+    """Two lerobot-eval workers on two cores' worth of work, one killed with SIGKILL: the meta-test fails
+    without a results.json or a finished K folder, and its rerun gives the clean run's results."""
+    import signal
+    import time
+
+    base = [str(BIN / "scan-fewshot-eval"), f"--policy-path={STATE_CKPT}", f"--demo-root={state_demos}",
+            "--env-indices=0,7", "--shots", "2", "--episodes-per-env=2", "--max-episode-steps=20",
+            "--workers=2", "--render-size=32"]  # fmt: skip
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    clean, killed = tmp_path / "clean", tmp_path / "killed"
+    subprocess.run([*base, f"--output-dir={clean}"], env=env, check=True, capture_output=True, timeout=600)
+    proc = subprocess.Popen([*base, f"--output-dir={killed}"], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    pattern = f"output_dir={killed}/k2.partial/part1"
+    deadline, victim = time.monotonic() + 120, None
+    while victim is None and time.monotonic() < deadline:
+        found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True).stdout.split()
+        victim = int(found[0]) if found else None
+        time.sleep(0.2)
+    assert victim is not None, "the second lerobot-eval worker never started"
+    os.kill(victim, signal.SIGKILL)
+    assert proc.wait(timeout=600) != 0
+    assert not (killed / "results.json").exists() and not (killed / "k2").exists()
+    subprocess.run([*base, f"--output-dir={killed}"], env=env, check=True, capture_output=True, timeout=600)
+    ours, theirs = (json.loads((d / "results.json").read_text())["shots"]["2"] for d in (killed, clean))
+    assert ours["per_env"] == theirs["per_env"] and ours["success_mean"] == theirs["success_mean"]
