@@ -113,7 +113,7 @@ def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state
     clean, killed = tmp_path / "clean", tmp_path / "killed"
     subprocess.run([*base, f"--output-dir={clean}"], env=env, check=True, capture_output=True, timeout=600)
     proc = subprocess.Popen([*base, f"--output-dir={killed}"], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
     pattern = f"output_dir={killed}/k2.partial/part1"
     deadline, victim = time.monotonic() + 120, None
     while victim is None and time.monotonic() < deadline:
@@ -122,7 +122,8 @@ def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state
         time.sleep(0.2)
     assert victim is not None, "the second lerobot-eval worker never started"
     os.kill(victim, signal.SIGKILL)
-    assert proc.wait(timeout=600) != 0
+    _, stderr = proc.communicate(timeout=600)
+    assert proc.returncode == 1 and "exited with -9; rerun the same command" in stderr.splitlines()[-1]
     assert not (killed / "results.json").exists() and not (killed / "k2").exists()
     subprocess.run([*base, f"--output-dir={killed}"], env=env, check=True, capture_output=True, timeout=600)
     ours, theirs = (json.loads((d / "results.json").read_text())["shots"]["2"] for d in (killed, clean))

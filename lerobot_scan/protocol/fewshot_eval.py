@@ -142,8 +142,9 @@ class FewShotRun:
             print("[scan-fewshot-eval] " + " ".join(cmd), flush=True)
             procs.append(subprocess.Popen(cmd))
         codes = [proc.wait() for proc in procs]
-        if any(codes):
-            raise subprocess.CalledProcessError(max(codes), cmds[codes.index(max(codes))][0])
+        failed = next((i for i, code in enumerate(codes) if code != 0), None)
+        if failed is not None:  # (not max(codes): a worker killed by a signal has a negative code)
+            raise subprocess.CalledProcessError(codes[failed], cmds[failed][0])
         if len(cmds) > 1:
             parts = [json.loads((out / "eval_info.json").read_text()) for _, out in cmds]
             write_json_atomic(partial / "eval_info.json", merge_eval_infos(parts))
@@ -301,6 +302,13 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             print(f"scan-fewshot-eval: error: {e}", file=sys.stderr)
             return 2
+        except subprocess.CalledProcessError as e:  # its own output is above; nothing was kept of this K
+            print(
+                f"scan-fewshot-eval: error: a lerobot-eval worker of K={shots} exited with {e.returncode}; "
+                "rerun the same command to redo this K (finished ones are kept)",
+                file=sys.stderr,
+            )
+            return 1
         summary = summarize_eval_info(info, NUM_STAGES[args.task])
         summary["success_by_slot"] = by_slot(summary, args.split)
         results["shots"][str(shots)] = summary
