@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from lerobot.envs.utils import NEW_ROLLOUT_OPTION
 
 import gym_scan
 from gym_scan.bowls import ENVIRONMENTS
@@ -85,15 +86,15 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
         for vec in envs.values():
             experts = [gym_scan.ScriptedExpert(sub) for sub in vec.envs]
             for first in range(0, episodes, batch):
-                obs, _ = vec.reset(seed=list(range(seed + first, seed + first + batch)))
+                seeds = list(range(seed + first, seed + first + batch))
+                vec.reset(seed=seeds, options={NEW_ROLLOUT_OPTION: True})  # thaws frozen sub-envs
                 for expert in experts:
                     expert.reset()
                 done = np.zeros(batch, dtype=bool)
                 success = np.zeros(batch, dtype=bool)
                 for _ in range(env_cfg.max_episode_steps):  # lerobot-eval's rollout loop
-                    per_env = [{k: v[i] for k, v in obs.items() if k == "agent_pos"} for i in range(batch)]
-                    actions = np.stack([e.act(o) for e, o in zip(experts, per_env, strict=True)])
-                    obs, _, terminated, truncated, info = vec.step(actions)
+                    actions = np.stack([expert.act() for expert in experts])  # privileged state
+                    _, _, terminated, truncated, info = vec.step(actions)
                     steps += 1
                     ended = (terminated | truncated) & ~done
                     final = info.get("final_info", {})  # the ended episodes' info (same-step autoreset)

@@ -320,7 +320,7 @@ class ScanEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        if self.render_size == self.image_size and self._last_front is not None:
+        if self._last_front is not None:
             time, qpos, front = self._last_front  # the same camera on the same state: the same frame
             if time == self.data.time and np.array_equal(qpos, self.data.qpos):
                 return front.copy()
@@ -382,7 +382,8 @@ class ScanEnv(gym.Env):
         if self.obs_type != "state":
             if self.render_obs:
                 front, depth = self.renderer.render(self.data, self._front_cam, s, depth=True)
-                self._last_front = (self.data.time, self.data.qpos.copy(), front.copy())
+                if self.render_mode == "rgb_array" and self.render_size == s:  # render() reuses it
+                    self._last_front = (self.data.time, self.data.qpos.copy(), front.copy())
                 aim_camera(self.data, self._crop_cam, self.data.site_xpos[self._tcp])
                 crop, _ = self.renderer.render(self.data, self._crop_cam, s)
             else:

@@ -77,7 +77,6 @@ def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] |
         weights = partial / "model.safetensors"
         save_file(ema.bake(load_file(weights)), weights, metadata={"format": "pt"})
         config["ema_decay"] = 0.0
-    provenance["ema"] = provenance.pop("has_ema", False)  # the weights are what evaluates: the EMA if any
     (partial / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=4) + "\n")
     (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
     (partial / "README.md").write_text(model_card(config, card, results))

@@ -261,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"scan-fewshot-eval: error: {e}", file=sys.stderr)
         return 2
-    demo_robot_root = args.demo_root
+    provenance = result_provenance(args.policy_path, args.demo_root, args.trained_weights)
     if args.swap_demos:
         args.demo_root = write_swapped_demos(
             args.demo_root, args.output_dir / "swapped_demos", args.task, args.split
@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         "swapped_demos": args.swap_demos,
         "trained_weights": args.trained_weights,
         "scenes": args.scenes,
-        **result_provenance(args.policy_path, demo_robot_root, args.trained_weights),
+        **provenance,
         "shots": {},
     }
     run = FewShotRun(

@@ -49,26 +49,33 @@ def check_checkpoint(policy_path: Path) -> dict[str, Any]:
     return config
 
 
-def demo_counts(demo_root: Path) -> Counter[str]:
-    """Episodes per task string of a LeRobotDataset, from its episode metadata."""
+def read_episodes(demo_root: Path, columns: list[str]) -> pd.DataFrame:
+    """``columns`` of a LeRobotDataset's episode metadata, every episode."""
     files = sorted((Path(demo_root) / "meta" / "episodes").glob("*/*.parquet"))
     if not files:
         raise ValueError(f"{demo_root} is not a LeRobotDataset (no meta/episodes/).")
-    tasks = pd.concat(pd.read_parquet(f, columns=["tasks"]) for f in files)["tasks"]
-    return Counter(task for episode_tasks in tasks for task in episode_tasks)
+    return pd.concat(pd.read_parquet(f, columns=columns) for f in files)
 
 
-def check_dataset_files(demo_root: Path, info: dict[str, Any], video_keys: list[str]) -> None:
+def demo_counts(episodes: pd.DataFrame) -> Counter[str]:
+    """Episodes per task string, from the ``tasks`` column of the episode metadata."""
+    return Counter(task for episode_tasks in episodes["tasks"] for task in episode_tasks)
+
+
+def file_sources(info: dict[str, Any], video_keys: list[str]) -> list[tuple[str, str, dict[str, str]]]:
+    """(column prefix, path template, extra template fields) of the data files and of each video key's."""
+    sources = [("data", info["data_path"], {})]
+    return sources + [(f"videos/{key}", info["video_path"], {"video_key": key}) for key in video_keys]
+
+
+def check_dataset_files(
+    demo_root: Path, sources: list[tuple[str, str, dict[str, str]]], episodes: pd.DataFrame
+) -> None:
     """Every data file the episodes point at exists with a readable parquet footer (a truncated copy has
-    none), and so does every video file of ``video_keys``."""
+    none), and so does every video file of ``sources``."""
     import pyarrow.parquet as pq
 
     root = Path(demo_root)
-    files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
-    sources = [("data", info["data_path"], {})]
-    sources += [(f"videos/{key}", info["video_path"], {"video_key": key}) for key in video_keys]
-    columns = [f"{prefix}/{c}" for prefix, _, _ in sources for c in ("chunk_index", "file_index")]
-    episodes = pd.concat(pd.read_parquet(f, columns=columns) for f in files)
     for prefix, template, extra in sources:
         pairs = episodes[[f"{prefix}/chunk_index", f"{prefix}/file_index"]].drop_duplicates()
         for chunk, file in pairs.itertuples(index=False):
@@ -105,8 +112,11 @@ def check_demos(
                 f"The demo dataset {demo_root} has no {key!r}, which this {config.get('obs_type', 'images')} "
                 f"policy reads from its demos (it has {sorted(features)})."
             )
-    check_dataset_files(demo_root, info, [k for k in keys if features[k].get("dtype") == "video"])
-    counts = demo_counts(demo_root)
+    sources = file_sources(info, [k for k in keys if features[k].get("dtype") == "video"])
+    columns = [f"{prefix}/{c}" for prefix, _, _ in sources for c in ("chunk_index", "file_index")]
+    episodes = read_episodes(demo_root, ["tasks", *columns])  # one read for the files and the counts
+    check_dataset_files(demo_root, sources, episodes)
+    counts = demo_counts(episodes)
     task = get_task(TASK_OF_GYM_ID[gym_id])
     short = []
     for index in env_indices:

@@ -20,8 +20,9 @@ _STEP = re.compile(r"checkpoints/(\d+)/pretrained_model/?$")
 
 
 def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
-    """Policy type, observation type, step, whether it carries an EMA, training dataset and whether it was
-    fine-tuned from another policy, of a pretrained_model folder (None where the folder does not say)."""
+    """Policy type, observation type, step, whether its weights evaluate as an EMA (``ema``), training
+    dataset and whether it was fine-tuned from another policy, of a pretrained_model folder (None where the
+    folder does not say)."""
     policy_path = Path(policy_path)
     exported = policy_path / PROVENANCE_FILE
     if exported.is_file():
@@ -42,7 +43,7 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
         "policy_type": config.get("type"),
         "obs_type": config.get("obs_type", "images"),
         "checkpoint_step": int(step.group(1)) if step else None,
-        "has_ema": float(config.get("ema_decay") or 0) > 0,
+        "ema": float(config.get("ema_decay") or 0) > 0,
         "train_dataset": train_dataset,
         "fine_tuned": fine_tuned,
     }
@@ -58,13 +59,15 @@ def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool)
     """The :data:`FIELDS` of a result of ``policy_path`` conditioned on demos from ``demo_root``; ``ema`` is
     True when the weights' average is what was evaluated (an exported EMA policy has it baked in)."""
     ckpt = checkpoint_provenance(policy_path)
-    ema = ckpt.get("ema", ckpt.get("has_ema", False) and not trained_weights)
+    # --trained-weights drops a training checkpoint's average; an exported folder's is baked into its weights.
+    exported = (Path(policy_path) / PROVENANCE_FILE).is_file()
+    ema = ckpt["ema"] and (exported or not trained_weights)
     return {
         "policy_type": ckpt["policy_type"],
         "obs_type": ckpt["obs_type"],
         "demo_robot": demo_robot(demo_root),
         "checkpoint_step": ckpt["checkpoint_step"],
-        "ema": bool(ema),
+        "ema": ema,
         "train_dataset": ckpt["train_dataset"],
         "fine_tuned": ckpt["fine_tuned"],
     }
