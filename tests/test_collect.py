@@ -51,10 +51,10 @@ def datasets(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return roots
 
 
-def _load(root: Path):
+def _load(root: Path, video_backend: str = "pyav"):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    return LeRobotDataset("local/test", root=root, video_backend="pyav")
+    return LeRobotDataset("local/test", root=root, video_backend=video_backend)
 
 
 def test_features_shapes_and_dtypes(datasets: dict[str, Path]) -> None:
@@ -169,19 +169,35 @@ def test_suboptimal_episodes_are_deterministic() -> None:
     assert len(picks) == 10 and picks == collect.suboptimal_episodes(0, 4, 40, 0.25)
 
 
-def test_video_storage_loads_with_pyav_and_matches_images(datasets: dict[str, Path], tmp_path: Path) -> None:
+def test_video_storage_decodes_with_both_backends_and_matches_images(
+    datasets: dict[str, Path], tmp_path: Path
+) -> None:
+    """AV1 videos decode with PyAV and with torchcodec (LeRobot's default, once .ci/run installs FFmpeg)."""
     root = tmp_path / "video"
     one = ["--env-indices", "0", "--episodes-per-env", "1", "--video"]
     assert _collect(root, "panda", *one) == 0
-    video, images = _load(root), _load(datasets["panda"])
-    assert sorted(video.meta.video_keys) == sorted([FRONT_KEY, CROP_KEY, DEPTH_KEY])
-    last = video.meta.episodes[0]["length"] - 1
+    images = _load(datasets["panda"])
+    pyav, torchcodec = _load(root, "pyav"), _load(root, "torchcodec")
+    assert sorted(pyav.meta.video_keys) == sorted([FRONT_KEY, CROP_KEY, DEPTH_KEY])
+    last = pyav.meta.episodes[0]["length"] - 1
     for t in (0, last):
-        decoded, reference = video[t], images[t]  # the same seed, so the same episode as images' first
-        assert decoded[FRONT_KEY].shape == (3, SIZE, SIZE)
-        assert np.array_equal(decoded["action"], reference["action"])
-        for key in (FRONT_KEY, CROP_KEY, DEPTH_KEY):
-            assert (decoded[key] - reference[key]).abs().mean() < 0.05  # lossy AV1, same frame
+        reference = images[t]  # the same seed, so the same episode as images' first
+        for decoded in (pyav[t], torchcodec[t]):
+            assert decoded[FRONT_KEY].shape == (3, SIZE, SIZE)
+            assert np.array_equal(decoded["action"], reference["action"])
+            for key in (FRONT_KEY, CROP_KEY, DEPTH_KEY):
+                assert (decoded[key] - reference[key]).abs().mean() < 0.05  # lossy AV1, same frame
+
+
+def test_lerobot_defaults_to_torchcodec_without_a_traceback() -> None:
+    """torchcodec needs system FFmpeg 4-8 libraries; without them every LeRobot import logs a traceback."""
+    code = "from lerobot.utils.import_utils import get_safe_default_video_backend as g; print(g())"
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split()[-1] == "torchcodec", (
+        "torchcodec cannot load its FFmpeg libraries: `bash .ci/run` installs them (libavutil57, ...):\n"
+        + run.stderr[-2000:]
+    )
+    assert "Traceback" not in run.stderr and "torchcodec" not in run.stderr
 
 
 def test_swapped_demos_carry_the_reverse_environments_tasks(
