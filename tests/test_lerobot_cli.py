@@ -77,7 +77,8 @@ def test_train_then_eval(collected, tmp_path):
     assert results["scenes"] == "pair"  # the default: each trial's scene keyed on the env's bowl pair
     robot = json.loads((collected / "meta" / "info.json").read_text())["robot_type"]
     assert {k: results[k] for k in PROVENANCE} == {  # what a reader needs, without parsing paths
-        "policy_type": "scan", "obs_type": "images", "demo_robot": robot, "checkpoint_step": 2,
+        "policy_type": "scan", "obs_type": "images", "demo_robot": robot, "train_demo_robot": robot,
+        "checkpoint_step": 2,
         "ema": False, "train_dataset": "local/scan_pp_novel_panda", "fine_tuned": False,
     }  # fmt: skip
     shared = [*fewshot, "--scenes=shared"]  # a rerun under the old scenes must not reuse this one

@@ -2,6 +2,7 @@
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -80,8 +81,8 @@ def test_merged_eval_infos_and_slot_split():
 
 
 def test_scan_table_reads_a_results_folder(tmp_path: Path) -> None:
-    """Table 1 from a folder laid out as <task>/test_<type>_<expert>[_swapped]/results.json (here the
-    committed state-track results), with the paper's numbers beside ours and the swap control."""
+    """Table 1 from the results.json under a folder (here the committed state-track results), each placed by
+    its provenance fields, with the paper's numbers beside ours and the swap control."""
     import shutil
 
     from lerobot_scan.protocol.table import main
@@ -90,15 +91,42 @@ def test_scan_table_reads_a_results_folder(tmp_path: Path) -> None:
     shutil.copytree(Path(__file__).resolve().parent.parent / "results" / "state_track", root)
     assert main([str(root)]) == 0
     table = (root / "table1.md").read_text()
-    scan = next(line for line in table.splitlines() if line.startswith("| differ | SCAN |"))
+    scan = next(line for line in table.splitlines() if line.startswith("| state | differ | SCAN |"))
     assert "88.04% ± 06.59%" in scan and "60.89 ± 14.70" in scan  # ours, then the paper's PP 1-shot
-    tanet = next(line for line in table.splitlines() if line.startswith("| differ | TANet |"))
-    assert "63.12% ± 10.20% (f/r 70/57; 56x20)" in tanet  # K = 5 from pp/test_tanet_ur5e_t20: more trials
+    tanet = next(line for line in table.splitlines() if line.startswith("| state | differ | TANet |"))
+    assert "63.12% ± 10.20% (f/r 70/57; 56x20, shared)" in tanet  # K = 5 of the _t20 run: more trials
     assert "78.21% ± 18.24%" in tanet  # K = 1 only in pp/test_tanet_ur5e
-    ema = next(line for line in table.splitlines() if line.startswith("| same, EMA | SCAN |"))
+    ema = next(line for line in table.splitlines() if line.startswith("| state | same, EMA | SCAN |"))
     assert "91.07% ± 16.05%" in ema and "47.86 ± 13.69" in ema  # its own row, the paper's same-expert numbers
     assert json.loads((root / "table1.json").read_text())["rows"]
     assert main([str(tmp_path / "empty")]) == 2
+
+
+def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> None:
+    """A results.json lands in its cell by its fields wherever it sits; base-env runs are no Table-1 cell; of
+    two runs of one cell with as many trials, the pair-keyed one wins; tracks get their own rows."""
+    from lerobot_scan.protocol.table import SETTINGS, collect_rows
+
+    committed = Path(__file__).resolve().parent.parent / "results" / "state_track" / "pp" / "test_scan_ur5e"
+    results = json.loads((committed / "results.json").read_text())
+
+    def put(folder: str, **fields: Any) -> None:
+        write_json_atomic(tmp_path / folder / "results.json", {**results, **fields})
+
+    put("test_bc_panda")  # misleading name: provenance says SCAN, UR5e demos
+    put("elsewhere/a", split="base", scenes="pair")
+    put("elsewhere/b", scenes="pair", obs_type="images")
+    put("elsewhere/c", obs_type="images")
+    put("elsewhere/d", demo_robot="panda")  # UR5e-trained, tested with Panda demos
+    rows = {(r["track"], r["setting"], r["method"]): r for r in collect_rows(tmp_path)}
+    assert set(rows) == {
+        ("state", "differ", "scan"),
+        ("images", "differ", "scan"),
+        ("state", "differ, Panda demos at test", "scan"),
+    }
+    assert rows[("state", "differ", "scan")]["cells"]["pp_k5"]["run"].endswith("test_bc_panda")
+    assert rows[("images", "differ", "scan")]["cells"]["pp_k5"]["scenes"] == "pair"
+    assert rows[("state", "differ", "scan")]["paper"] and not rows[("state", SETTINGS[2], "scan")]["paper"]
 
 
 def test_chosen_checkpoint_refuses_a_selection_that_skipped_a_checkpoint(tmp_path: Path) -> None:

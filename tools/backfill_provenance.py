@@ -6,11 +6,14 @@ that are not in the repo (outputs/). The rules read those paths once, here, so n
 - policy_type: the shipped folder's provenance.json, else ``train_<type>`` in the path, else ``bc_``/``scan``;
 - obs_type: "state" for paths under a state folder (``data/state``, ``state_track``, ``*_state``);
 - demo_robot: "ur5e" or "panda" in the demo folder's name (the swap control's copy keeps it);
+- train_demo_robot: the shipped folder's provenance.json, else None for BC (it takes no demos), "panda" for
+  runs of a same-expert output folder (``*_same*``), "ur5e" otherwise (every other run trained on UR5e demos);
 - checkpoint_step: ``checkpoints/<step>/``; None for ``checkpoints/last`` (its step was not recorded);
 - ema: True for runs of an ``*_ema`` output folder that evaluated the average (every EMA run lives in one);
 - train_dataset: None (the training command is in each results README), fine_tuned: False (none was).
 
-Each backfilled file gets ``"provenance_backfilled": true``; a file that has the fields is left alone.
+Only missing fields are filled (a field added later reaches files that have the others); each file filled gets
+``"provenance_backfilled": true``; a file that has every field is left alone.
 
     python tools/backfill_provenance.py results
 """
@@ -37,13 +40,15 @@ def inferred(results: dict) -> dict:
         typed = re.search(r"train_([a-z]+)/", policy)
         step = re.search(r"checkpoints/(\d+)/", policy)
         ema_run = re.search(r"_ema/", policy) is not None and not results.get("trained_weights")
+        policy_type = typed.group(1) if typed else ("bc" if "/bc_" in policy else "scan")
         fields = {
-            "policy_type": typed.group(1) if typed else ("bc" if "/bc_" in policy else "scan"),
+            "policy_type": policy_type,
             "obs_type": "state" if re.search(r"state", policy) else "images",
             "checkpoint_step": int(step.group(1)) if step else None,
             "ema": ema_run,
             "train_dataset": None,
             "fine_tuned": False,
+            "train_demo_robot": None if policy_type == "bc" else ("panda" if "_same" in policy else "ur5e"),
         }
     robot = re.search(r"(ur5e|panda)", Path(demos).name) or re.search(r"(ur5e|panda)", demos)
     fields["demo_robot"] = robot.group(1) if robot else None
@@ -57,10 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     done = 0
     for path in sorted(args.folder.rglob("results.json")):
         results = json.loads(path.read_text())
-        if "policy_path" not in results or all(key in results for key in FIELDS):
+        missing = [key for key in FIELDS if key not in results]
+        if "policy_path" not in results or not missing:
             continue
         head = {k: v for k, v in results.items() if k != "shots"}
-        fields = {**inferred(results), "provenance_backfilled": True}
+        fields = {**{k: inferred(results)[k] for k in missing}, "provenance_backfilled": True}
         write_json_atomic(path, {**head, **fields, "shots": results.get("shots", {})})
         done += 1
         print(f"{path}: {fields}")

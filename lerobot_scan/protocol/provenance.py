@@ -1,6 +1,7 @@
 """What a result was measured on, as top-level fields of every results.json: which policy (type, observation
-type, checkpoint step, EMA or trained weights, training data, fine-tuned or not) conditioned on which robot's
-demos. `scan-table` and any reader tell cells apart by these fields, not by parsing paths.
+type, checkpoint step, EMA or trained weights, training data and the robot of its training demos, fine-tuned
+or not) conditioned on which robot's demos. `scan-table` and any reader tell cells apart by these fields, not
+by parsing paths.
 
 A `lerobot-train` checkpoint (``.../checkpoints/<step>/pretrained_model``) gives its step by its folder and
 its training data by ``train_config.json``; a `scan-export` folder has neither, so `scan-export` writes them
@@ -15,14 +16,24 @@ from pathlib import Path
 from typing import Any
 
 PROVENANCE_FILE = "provenance.json"
-FIELDS = ("policy_type", "obs_type", "demo_robot", "checkpoint_step", "ema", "train_dataset", "fine_tuned")
+FIELDS = (
+    "policy_type",
+    "obs_type",
+    "demo_robot",
+    "train_demo_robot",
+    "checkpoint_step",
+    "ema",
+    "train_dataset",
+    "fine_tuned",
+)
+_ROBOT = re.compile(r"(ur5e|panda)")
 _STEP = re.compile(r"checkpoints/(\d+)/pretrained_model/?$")
 
 
 def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
     """Policy type, observation type, step, whether its weights evaluate as an EMA (``ema``), training
-    dataset and whether it was fine-tuned from another policy, of a pretrained_model folder (None where the
-    folder does not say)."""
+    dataset, robot of the demos it was trained on and whether it was fine-tuned from another policy, of a
+    pretrained_model folder (None where the folder does not say)."""
     policy_path = Path(policy_path)
     exported = policy_path / PROVENANCE_FILE
     if exported.is_file():
@@ -42,6 +53,7 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
     return {
         "policy_type": config.get("type"),
         "obs_type": config.get("obs_type", "images"),
+        "train_demo_robot": demo_robot(Path(config["demo_root"])) if config.get("demo_root") else None,
         "checkpoint_step": int(step.group(1)) if step else None,
         "ema": float(config.get("ema_decay") or 0) > 0,
         "train_dataset": train_dataset,
@@ -50,9 +62,13 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
 
 
 def demo_robot(demo_root: Path) -> str | None:
-    """The robot of a demo dataset (``robot_type`` of its info.json, written by `gym-scan-collect`)."""
+    """The robot of a demo dataset: ``robot_type`` of its info.json (written by `gym-scan-collect`), else
+    "ur5e" or "panda" in its folder's name (a training machine's folder that is not here), else None."""
     info = Path(demo_root) / "meta" / "info.json"
-    return json.loads(info.read_text()).get("robot_type") if info.is_file() else None
+    if info.is_file():
+        return json.loads(info.read_text()).get("robot_type")
+    named = _ROBOT.search(Path(demo_root).name)
+    return named.group(1) if named else None
 
 
 def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool) -> dict[str, Any]:
@@ -66,6 +82,7 @@ def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool)
         "policy_type": ckpt["policy_type"],
         "obs_type": ckpt["obs_type"],
         "demo_robot": demo_robot(demo_root),
+        "train_demo_robot": ckpt.get("train_demo_robot"),
         "checkpoint_step": ckpt["checkpoint_step"],
         "ema": ema,
         "train_dataset": ckpt["train_dataset"],

@@ -1,16 +1,19 @@
 """`scan-table`: the paper's Table 1 from `scan-fewshot-eval` results, with the paper's numbers beside ours.
 
-Reads ``<results-dir>/<task>/test_<type>_<expert>[_swapped]/results.json`` and, for more trials of the same
-checkpoint, ``test_<type>_<expert>_t<N>/`` (each cell takes the run with the most episodes; the layout
-``examples/recipe_state.sh test`` writes; task ``pp`` or ``ppp``; expert ``ur5e`` = different expert,
-``panda`` = same expert (trained and tested with Panda demos), ``ur5e2panda`` = trained with UR5e demos and
-tested with Panda demos, not a setting of the paper; ``panda_ema`` / ``ur5e_ema``: the same settings with
-the EMA of the weights, ``--policy.ema_decay``, evaluated) and writes ``table1.md`` and ``table1.json`` into
-``<results-dir>``: success mean ± std over environments for K = 1 and 5, the swapped-demos control and the
-success by target slot. Missing runs are left blank, so the table can be built while evaluations are still
-running.
+Reads every ``results.json`` under the given folders and places it by its provenance fields
+(:mod:`lerobot_scan.protocol.provenance`), not by its path: track (``obs_type``: images or state), task,
+method (``policy_type``), setting (the robots of the training and the test demos: Panda and Panda = same
+expert, UR5e and UR5e = different expert, UR5e-trained tested with Panda demos = neither, its own row; "EMA"
+where the weights' average was evaluated, "fine-tuned" where the policy was), K and the swap control. Only
+meta-tests on novel environments count. Where several runs fill one cell, the cell takes the one with the
+most trials, then one on pair-keyed scenes, then one whose checkpoint step is known (a ``checkpoints/last``
+run's is not), then the first path. Writes ``table1.md`` and ``table1.json`` (into the first folder, or
+``--out``): success mean ± std over environments for K = 1 and 5, the swapped-demos control, the success by
+target slot and each cell's trials and scene keying. Missing runs are left blank, so the table can be built
+while evaluations are still running.
 
     scan-table results/state_track
+    scan-table results/state_track results/image_track/shipped_pair_scenes results/perception --out results
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -25,13 +29,9 @@ from lerobot_scan.protocol.report import format_mean_std, write_json_atomic
 
 TYPES = ("bc", "metabc", "taskemb", "tanet", "scan")
 NAMES = {"bc": "BC", "metabc": "meta-BC", "taskemb": "TaskEmb", "tanet": "TANet", "scan": "SCAN"}
-EXPERTS = {
-    "panda": "same",
-    "panda_ema": "same, EMA",
-    "ur5e": "differ",
-    "ur5e_ema": "differ, EMA",
-    "ur5e2panda": "differ, Panda demos at test",
-}
+TRACKS = ("images", "state")  # obs_type: camera images, or the objects' low-dimensional state
+SETTINGS = ("same", "differ", "differ, Panda demos at test")
+TASKS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
 # Table 1 of the paper without fine-tuning (meta-BC adapts by construction): (PP 1, PP 5, PPP 1, PPP 5).
 PAPER: dict[tuple[str, str], tuple[str, str, str, str]] = {
     ("same", "bc"): ("01.70 ± 03.31", "01.70 ± 03.31", "03.30 ± 04.04", "03.30 ± 04.04"),
@@ -46,42 +46,66 @@ PAPER: dict[tuple[str, str], tuple[str, str, str, str]] = {
 }
 
 
-def _load(path: Path) -> dict[str, Any] | None:
-    return json.loads(path.read_text()) if path.exists() else None
+def setting(results: dict[str, Any]) -> str | None:
+    """The Table-1 setting of a result from its demo robots (BC takes no demos: its test demos name it)."""
+    test = results.get("demo_robot")
+    train = results.get("train_demo_robot") or test
+    base = {("panda", "panda"): "same", ("ur5e", "ur5e"): "differ", ("ur5e", "panda"): SETTINGS[2]}.get(
+        (train, test)
+    )
+    if base is None:
+        return None
+    ema = ", EMA" if results.get("ema") else ""
+    return base + ema + (", fine-tuned" if results.get("fine_tuned") else "")
 
 
-def _shots(run: Path) -> dict[str, Any]:
-    return (_load(run / "results.json") or {}).get("shots", {})
+def _preference(cell: dict[str, Any]) -> tuple:
+    return (cell["n_episodes"], cell["scenes"] == "pair", cell["checkpoint_step"] is not None)
 
 
-def _summary_cell(summary: dict[str, Any], run: Path) -> dict[str, Any]:
-    keys = ("success_mean", "success_std", "n_envs", "n_episodes")
-    return {**{k: summary[k] for k in keys}, "by_slot": summary.get("success_by_slot"), "run": str(run)}
+def _results(roots: Iterable[Path]) -> Iterable[tuple[Path, dict[str, Any]]]:
+    for root in roots:
+        for path in sorted(Path(root).rglob("results.json")):
+            results = json.loads(path.read_text())
+            if results.get("split") == "novel" and results.get("policy_type") in TYPES:
+                yield path.parent, results
 
 
-def collect_rows(root: Path) -> list[dict[str, Any]]:
-    """One row per (expert, method) with whatever results exist under ``root``."""
-    rows = []
-    for expert, setting in EXPERTS.items():
-        for method in TYPES:
-            row: dict[str, Any] = {"setting": setting, "method": method, "cells": {}}
-            for task in ("pp", "ppp"):
-                run = root / task / f"test_{method}_{expert}"
-                # More trials of the same checkpoint (`..._t<N>`, N per env): each cell takes its largest run.
-                runs = [run, *sorted(run.parent.glob(f"{run.name}_t[0-9]*"))]
-                for shots in ("1", "5"):
-                    found = [(r, _shots(r).get(shots)) for r in runs]
-                    found = [(r, summary) for r, summary in found if summary]
-                    if found:
-                        best, summary = max(found, key=lambda item: item[1]["n_episodes"])
-                        row["cells"][f"{task}_k{shots}"] = _summary_cell(summary, best)
-                swapped_run = run.with_name(run.name + "_swapped")
-                if swapped := _shots(swapped_run).get("5"):
-                    row["cells"][f"{task}_k5_swapped"] = _summary_cell(swapped, swapped_run)
-            row["paper"] = PAPER.get((setting.removesuffix(", EMA"), method))
-            if row["cells"]:
-                rows.append(row)
-    return rows
+def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
+    """One row per (track, setting, method) with whatever novel-environment results exist under ``roots``."""
+    roots = [roots] if isinstance(roots, Path) else list(roots)
+    rows: dict[tuple[str, str, str], dict[str, Any]] = {}
+    for run, results in _results(roots):
+        track, task, where = results.get("obs_type"), TASKS.get(results["task"]), setting(results)
+        if track not in TRACKS or task is None or where is None:
+            continue
+        key = (track, where, results["policy_type"])
+        row = rows.setdefault(key, {"track": track, "setting": where, "method": key[2], "cells": {}})
+        swapped = "_swapped" if results.get("swapped_demos") else ""
+        for shots, summary in results.get("shots", {}).items():
+            cell = {
+                **{k: summary[k] for k in ("success_mean", "success_std", "n_envs", "n_episodes")},
+                "by_slot": summary.get("success_by_slot"),
+                "scenes": results.get("scenes", "shared"),  # runs before the pair keying recorded none
+                "checkpoint_step": results.get("checkpoint_step"),
+                "run": str(run),
+            }
+            name = f"{task}_k{shots}{swapped}"
+            if name not in row["cells"] or _preference(cell) > _preference(row["cells"][name]):
+                row["cells"][name] = cell
+    order = {key: i for i, key in enumerate(_row_order())}
+    ordered = [rows[key] for key in sorted(rows, key=lambda key: order.get(key, len(order)))]
+    for row in ordered:
+        row["paper"] = PAPER.get((row["setting"].removesuffix(", EMA"), row["method"]))
+    return ordered
+
+
+def _row_order() -> Iterable[tuple[str, str, str]]:
+    for track in TRACKS:
+        for where in SETTINGS:
+            for suffix in ("", ", EMA", ", fine-tuned", ", EMA, fine-tuned"):
+                for method in TYPES:
+                    yield track, where + suffix, method
 
 
 def _cell(cell: dict[str, Any] | None) -> str:
@@ -90,14 +114,14 @@ def _cell(cell: dict[str, Any] | None) -> str:
     slots = cell.get("by_slot") or {}
     slot = "/".join(f"{100 * slots[s]:.0f}" for s in ("front", "rear") if s in slots)
     trials = cell["n_episodes"] // max(1, cell["n_envs"])
-    return f"{format_mean_std(cell)} (f/r {slot}; {cell['n_envs']}x{trials})"
+    return f"{format_mean_std(cell)} (f/r {slot}; {cell['n_envs']}x{trials}, {cell['scenes']})"
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
     header = (
-        "| expert | method | PP 1-shot | PP 5-shot | PP 5-shot, swapped demos | PPP 1-shot | PPP 5-shot "
-        "| PPP 5-shot, swapped | paper (PP 1 / PP 5 / PPP 1 / PPP 5) |\n"
-        "|---|---|---|---|---|---|---|---|---|\n"
+        "| track | expert | method | PP 1-shot | PP 5-shot | PP 5-shot, swapped demos | PPP 1-shot "
+        "| PPP 5-shot | PPP 5-shot, swapped | paper (PP 1 / PP 5 / PPP 1 / PPP 5) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for row in rows:
@@ -106,30 +130,36 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             for key in ("pp_k1", "pp_k5", "pp_k5_swapped", "ppp_k1", "ppp_k5", "ppp_k5_swapped")
         ]
         paper = " / ".join(row["paper"]) if row["paper"] else ""
-        lines.append(f"| {row['setting']} | {NAMES[row['method']]} | " + " | ".join(cells) + f" | {paper} |")
+        name = f"| {row['track']} | {row['setting']} | {NAMES[row['method']]} | "
+        lines.append(name + " | ".join(cells) + f" | {paper} |")
     note = (
         "\nSuccess: mean ± std over novel environments (the paper's Table 1), in %; f/r: success of the "
-        "environments whose target is in the front / rear slot; NxT: environments x trials. Swapped demos: "
+        "environments whose target is in the front / rear slot; NxT: environments x trials; pair / shared: "
+        "each trial's scene keyed on the environment's bowl pair, or trial i of every environment from one "
+        "scene (runs before the pair keying). Swapped demos: "
         "each environment conditioned on its reverse environment's demos (same scene, other target), "
         "which a demo-reading policy must fail. Same: trained and tested with the agent's own (Panda) demos; "
         "differ: trained and tested with UR5e demos; EMA: the exponential moving average of the trained "
-        "weights evaluated (`--policy.ema_decay`).\n"
+        "weights evaluated (`--policy.ema_decay`); track: camera images or the objects' low-dimensional "
+        "state.\n"
     )
     return header + "\n".join(lines) + "\n" + note
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="scan-table", description=__doc__.splitlines()[0])
-    parser.add_argument("results_dir", type=Path)
+    parser.add_argument("results_dirs", type=Path, nargs="+", help="folders searched for results.json")
+    parser.add_argument("--out", type=Path, default=None, help="where table1.md/json go (the first folder)")
     args = parser.parse_args(argv)
-    rows = collect_rows(args.results_dir)
+    rows = collect_rows(args.results_dirs)
     if not rows:
-        print(
-            f"scan-table: no results under {args.results_dir}/<pp|ppp>/test_<type>_<expert>/", file=sys.stderr
-        )
+        names = " ".join(map(str, args.results_dirs))
+        print(f"scan-table: no results.json of a novel-environment meta-test under {names}", file=sys.stderr)
         return 2
-    write_json_atomic(args.results_dir / "table1.json", {"rows": rows})
-    (args.results_dir / "table1.md").write_text(markdown(rows))
+    out = args.out or args.results_dirs[0]
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "table1.json", {"rows": rows})
+    (out / "table1.md").write_text(markdown(rows))
     print(markdown(rows))
     return 0
 
