@@ -22,13 +22,13 @@ BIN = Path(sys.executable).parent
 
 @pytest.fixture(scope="module")
 def state_demos(tmp_path_factory) -> Path:
-    """2 state-track UR5e demos of novel environments 0 and 7 (7 is 0's reverse)."""
+    """2 state-track UR5e demos of novel environments 0, 7 (0's reverse) and 12."""
     from gym_scan.collect import main as collect
 
     root = tmp_path_factory.mktemp("preflight") / "demos"
     assert collect(["--task", "pp", "--split", "novel", "--robot", "ur5e", "--obs-type", "state",
-                    "--env-indices", "0,7", "--episodes-per-env", "2", "--workers", "1", "--root", str(root),
-                    "--repo-id", "local/preflight"]) == 0  # fmt: skip
+                    "--env-indices", "0,7,12", "--episodes-per-env", "2", "--workers", "1",
+                    "--root", str(root), "--repo-id", "local/preflight"]) == 0  # fmt: skip
     return root
 
 
@@ -101,14 +101,14 @@ def test_a_truncated_or_missing_data_file_is_named(state_demos, tmp_path):
 
 
 def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state_demos, tmp_path):
-    """Two lerobot-eval workers on two cores' worth of work, one killed with SIGKILL: the meta-test fails
+    """More lerobot-eval workers than the machine's 2 cores (3), one killed with SIGKILL: the meta-test fails
     without a results.json or a finished K folder, and its rerun gives the clean run's results."""
     import signal
     import time
 
     base = [str(BIN / "scan-fewshot-eval"), f"--policy-path={STATE_CKPT}", f"--demo-root={state_demos}",
-            "--env-indices=0,7", "--shots", "2", "--episodes-per-env=2", "--max-episode-steps=20",
-            "--workers=2", "--render-size=32"]  # fmt: skip
+            "--env-indices=0,7,12", "--shots", "2", "--episodes-per-env=2", "--max-episode-steps=20",
+            "--workers=3", "--render-size=32"]  # fmt: skip
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     clean, killed = tmp_path / "clean", tmp_path / "killed"
     subprocess.run([*base, f"--output-dir={clean}"], env=env, check=True, capture_output=True, timeout=600)
@@ -120,7 +120,7 @@ def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state
         found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True).stdout.split()
         victim = int(found[0]) if found else None
         time.sleep(0.2)
-    assert victim is not None, "the second lerobot-eval worker never started"
+    assert victim is not None, "the second of three lerobot-eval workers never started"
     os.kill(victim, signal.SIGKILL)
     _, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 1 and "exited with -9; rerun the same command" in stderr.splitlines()[-1]
