@@ -100,6 +100,27 @@ def test_a_truncated_or_missing_data_file_is_named(state_demos, tmp_path):
         check_demos(config, bad, "ScanPickPlace-v0", "novel", [0], 1)
 
 
+def test_a_truncated_or_missing_video_file_is_named(tmp_path):
+    """Video demos (AV1 MP4): a copy cut short loses its index, one with its tail gone its last frames, and a
+    missing one is named; each a one-line error before any lerobot-eval starts."""
+    from gym_scan.collect import main as collect
+
+    root = tmp_path / "video"
+    assert collect(["--task", "pp", "--split", "novel", "--robot", "ur5e", "--env-indices", "0",
+                    "--episodes-per-env", "2", "--image-size", "32", "--video", "--workers", "1",
+                    "--root", str(root), "--repo-id", "local/preflight_video"]) == 0  # fmt: skip
+    config = check_checkpoint(IMAGE_CKPT)
+    check_demos(config, root, "ScanPickPlace-v0", "novel", [0], 2)  # the intact copy passes
+    video = sorted((root / "videos" / "observation.images.front").rglob("*.mp4"))[0]
+    intact = video.read_bytes()
+    video.write_bytes(intact[: len(intact) // 2])
+    with pytest.raises(ValueError, match="is not a readable video|ends before"):
+        check_demos(config, root, "ScanPickPlace-v0", "novel", [0], 2)
+    video.unlink()
+    with pytest.raises(ValueError, match=r"lacks videos/observation\.images\.front/chunk-000/file-000\.mp4"):
+        check_demos(config, root, "ScanPickPlace-v0", "novel", [0], 2)
+
+
 def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state_demos, tmp_path):
     """More lerobot-eval workers than the machine's 2 cores (3), one killed with SIGKILL: the meta-test fails
     without a results.json or a finished K folder, and its rerun gives the clean run's results."""

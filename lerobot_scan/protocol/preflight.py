@@ -72,13 +72,13 @@ def check_dataset_files(
     demo_root: Path, sources: list[tuple[str, str, dict[str, str]]], episodes: pd.DataFrame
 ) -> None:
     """Every data file the episodes point at exists with a readable parquet footer (a truncated copy has
-    none), and so does every video file of ``sources``."""
+    none), and every video file of ``sources`` exists and decodes at the last timestamp its episodes use."""
     import pyarrow.parquet as pq
 
     root = Path(demo_root)
     for prefix, template, extra in sources:
-        pairs = episodes[[f"{prefix}/chunk_index", f"{prefix}/file_index"]].drop_duplicates()
-        for chunk, file in pairs.itertuples(index=False):
+        keys = [f"{prefix}/chunk_index", f"{prefix}/file_index"]
+        for (chunk, file), rows in episodes.groupby(keys):
             path = root / template.format(chunk_index=int(chunk), file_index=int(file), **extra)
             if not path.is_file():
                 raise ValueError(f"The demo dataset {root} lacks {path.relative_to(root)}: recollect it.")
@@ -87,6 +87,31 @@ def check_dataset_files(
                     pq.read_metadata(path)
                 except Exception as e:  # pyarrow's own error types for a truncated or foreign file
                     raise ValueError(f"{path} is not a readable parquet file ({e}): recollect it.") from None
+            else:
+                check_video(path, float(rows[f"{prefix}/to_timestamp"].max()))
+
+
+def check_video(path: Path, end_s: float) -> None:
+    """``path`` opens and yields a frame in its last second before ``end_s`` (the end of its last episode): a
+    truncated MP4 loses its index or its last frames."""
+    import av
+    import av.logging
+
+    level = av.logging.get_level()
+    av.logging.set_level(av.logging.PANIC)  # FFmpeg's own lines about the damage: the error below says it
+    try:
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            container.seek(int(max(0.0, end_s - 1.0) / stream.time_base), stream=stream)
+            last = None
+            for frame in container.decode(stream):
+                last = frame.time
+    except (av.FFmpegError, IndexError) as e:  # no index, no video stream, corrupt packets
+        raise ValueError(f"{path} is not a readable video ({e}): recollect it.") from None
+    finally:
+        av.logging.set_level(level)
+    if last is None or last < end_s - 1.0:
+        raise ValueError(f"{path} ends before {end_s:.1f} s, where its last episode ends: recollect it.")
 
 
 def check_demos(
@@ -114,6 +139,7 @@ def check_demos(
             )
     sources = file_sources(info, [k for k in keys if features[k].get("dtype") == "video"])
     columns = [f"{prefix}/{c}" for prefix, _, _ in sources for c in ("chunk_index", "file_index")]
+    columns += [f"{prefix}/to_timestamp" for prefix, _, _ in sources if prefix != "data"]
     episodes = read_episodes(demo_root, ["tasks", *columns])  # one read for the files and the counts
     check_dataset_files(demo_root, sources, episodes)
     counts = demo_counts(episodes)
