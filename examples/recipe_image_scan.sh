@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Image SCAN on 2 CPU cores: the recipe of image BC that grasps (examples/recipe_image_bc.sh: auxiliary
-# position loss, vision lr 1e-3, no dropout, windows of 8) on all 110 base environments with UR5e demos,
+# position loss, vision lr 1e-3, no dropout, windows of 8) on all 110 base environments with UR5e demos, for
+# pick & place (TASK=pp, the default) or pick & place & push (TASK=ppp),
 # validated on base and novel environments, meta-tested on the 56 novel ones with scenes keyed on each
 # environment's bowl pair. The defaults are the run of checkpoints/scan_pp_image (10 playouts per env, 4,000
 # steps, no EMA): recipe v2 (EMA=0.999 EPISODES=20) fits the base envs better and generalises worse
 # (results/image_track/). Every step resumes; a DATA folder collected with other knobs is refused, not reused.
 # Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
-# Knobs: OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
+# Knobs: TASK, OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
 # lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
 # saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default).
@@ -15,8 +16,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
 BIN=.venv/bin
+TASK=${TASK:-pp}
+case "$TASK" in pp) GYM_ID=ScanPickPlace-v0 ;; ppp) GYM_ID=ScanPickPlacePush-v0 ;;
+  *) echo "TASK must be pp or ppp, not $TASK" >&2; exit 2 ;; esac
 DATA=${DATA:-data/images}
-OUT=${OUT:-outputs/images/scan_pp}
+OUT=${OUT:-outputs/images/scan_$TASK}
 STEPS=${STEPS:-4000}
 EPISODES=${EPISODES:-10}
 EMA=${EMA:-0}  # >0: train an EMA of the weights and evaluate it (steadier in the state track; see above)
@@ -33,17 +37,17 @@ if [ "$HUE" != 0 ]; then
 fi
 NOVEL_VAL=3,7,18,22,33,37,48,52  # one novel env per target bowl, 4 front + 4 rear targets
 BASE_VAL=0,10,21,23,46,63,77,98  # base envs of training (held-out trial seeds): 4 front, 4 rear, one pair
-COLLECT="$BIN/gym-scan-collect --task pp --env-indices all --workers 2"
+COLLECT="$BIN/gym-scan-collect --task $TASK --env-indices all --workers 2"
 
 collect() {
   # Panda playouts of all 110 base envs (both orders of every bowl pair), noise-injected (DART), one cube
   # position per episode; clean UR5e demos of the base envs (training) and of the novel envs (meta-test).
   $COLLECT --split base --robot panda --episodes-per-env "$EPISODES" --seed 0 --action-noise 0.01 \
-    --gripper-flip 0.01 --root $DATA/pp_base_panda_dart --repo-id local/scan_pp_base_panda_dart
+    --gripper-flip 0.01 --root $DATA/${TASK}_base_panda_dart --repo-id local/scan_${TASK}_base_panda_dart
   $COLLECT --split base --robot ur5e --episodes-per-env 6 --seed 0 \
-    --root $DATA/pp_base_ur5e --repo-id local/scan_pp_base_ur5e
+    --root $DATA/${TASK}_base_ur5e --repo-id local/scan_${TASK}_base_ur5e
   $COLLECT --split novel --robot ur5e --episodes-per-env 6 --seed 100 \
-    --root $DATA/pp_novel_ur5e --repo-id local/scan_pp_novel_ur5e
+    --root $DATA/${TASK}_novel_ur5e --repo-id local/scan_${TASK}_novel_ur5e
 }
 
 train() {
@@ -55,8 +59,8 @@ train() {
     $BIN/lerobot-train --policy.type=scan --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
       --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 \
       --policy.ema_decay="$EMA" "${AUG[@]}" $EXTRA \
-      --policy.demo_root=$DATA/pp_base_ur5e --policy.demo_repo_id=local/scan_pp_base_ur5e \
-      --dataset.repo_id=local/scan_pp_base_panda_dart --dataset.root=$DATA/pp_base_panda_dart \
+      --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e \
+      --dataset.repo_id=local/scan_${TASK}_base_panda_dart --dataset.root=$DATA/${TASK}_base_panda_dart \
       --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed=1 \
       --output_dir=$OUT/train
   fi
@@ -65,8 +69,8 @@ train() {
 validate() {
   # Checkpoint choice on base envs (held-out seeds) beside generalisation on novel validation envs, for the
   # evaluated weights (val/); with the EMA on, the same checkpoints' trained weights too (val_trained/).
-  local val="$BIN/scan-checkpoint-eval --train-dir $OUT/train --set base=$DATA/pp_base_ur5e:$BASE_VAL \
-    --set novel=$DATA/pp_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 --batch-size 3"
+  local val="$BIN/scan-checkpoint-eval --train-dir $OUT/train --task $GYM_ID \
+    --set base=$DATA/${TASK}_base_ur5e:$BASE_VAL --set novel=$DATA/${TASK}_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 --batch-size 3"
   if [ -n "${WATCH:-}" ]; then
     $val --watch --until-step "$STEPS"
   else
@@ -81,8 +85,8 @@ test_best() {
   local ckpt chosen  # the checkpoint `validate` chose (an error if it skipped one)
   chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train" --chosen)
   ckpt=${chosen#* }/pretrained_model
-  local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --demo-root $DATA/pp_novel_ur5e --env-indices all \
-    --workers 2 --batch-size $BATCH --render-size 64"
+  local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
+    --env-indices all --workers 2 --batch-size $BATCH --render-size 64"
   $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_ur5e
   $run_eval --shots 5 --episodes-per-env "$CONTROL_TRIALS" --swap-demos --output-dir $OUT/test_ur5e_swapped
   $run_eval --shots 1 --episodes-per-env "$CONTROL_TRIALS" --output-dir $OUT/test_ur5e_k1
