@@ -148,3 +148,34 @@ def test_chosen_checkpoint_refuses_a_selection_that_skipped_a_checkpoint(tmp_pat
     finish(3000)
     with pytest.raises(ValueError, match=r"not every finished checkpoint \[1000, 2000, 3000\]"):
         chosen_checkpoint(tmp_path)
+
+
+def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path) -> None:
+    """summarize_eval_info records each trial's outcome; tools/paired_trials.py counts the four outcomes on
+    the first common trials and refuses runs whose trial i is not the same scene."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "paired", Path(__file__).parent.parent / "tools/paired_trials.py"
+    )
+    paired = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(paired)
+
+    def run(name: str, per_env: dict[int, list[bool]], seed: int = 1000) -> Path:
+        info = _eval_info({e: (s, [2.0 * x for x in s]) for e, s in per_env.items()})
+        summary = summarize_eval_info(info, num_stages=2)
+        assert summary["per_env"]["0"]["successes"] == per_env[0]
+        head = {"seed": seed, "scenes": "pair", "split": "novel", "task": "ScanPickPlace-v0"}
+        write_json_atomic(
+            tmp_path / name / "results.json", {**head, "swapped_demos": False, "shots": {"5": summary}}
+        )
+        return tmp_path / name
+
+    a = run("a", {0: [True, True, False, True], 1: [True, False]})
+    b = run("b", {0: [True, False, False], 1: [False, False], 2: [True]})
+    result = paired.compare(paired.trials(a, "5")[0], paired.trials(b, "5")[0])
+    assert (result["envs"], result["trials"]) == (2, 5)  # env 2 only in b; env 0 on its first 3 trials
+    assert (result["both"], result["only_a"], result["only_b"], result["neither"]) == (1, 2, 0, 2)
+    assert result["mcnemar_p"] == 0.5  # 2 discordant trials, both one way: 2 * (1/2)^2
+    assert paired.main([str(a), str(b)]) == 0
+    assert paired.main([str(a), str(run("c", {0: [True]}, seed=7))]) == 2  # other seeds: other scenes

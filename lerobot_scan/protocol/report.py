@@ -36,7 +36,8 @@ def summarize_eval_info(eval_info: dict[str, Any], num_stages: int) -> dict[str,
         num_stages: stages of the task (2 for PP, 3 for PPP).
 
     Returns:
-        A dict with `per_env` (success rate and stage rates per environment), `success_mean` /
+        A dict with `per_env` (success rate, stage rates and each trial's success and stage reached, per
+        environment), `success_mean` /
         `success_std` over environments (the paper's "mean ± std"), `stage_success_mean` (fraction of
         episodes that reached at least stage k, k = 1..num_stages, averaged over environments), the pooled
         episode count and a Wilson interval of the pooled success rate.
@@ -55,6 +56,10 @@ def summarize_eval_info(eval_info: dict[str, Any], num_stages: int) -> dict[str,
             "n_episodes": int(successes.size),
             "success_rate": float(successes.mean()),
             "stage_success": [float((stages >= k).mean()) for k in range(1, num_stages + 1)],
+            # Trial by trial (trial i of every run with the same seed starts from the same scene), so two
+            # checkpoints can be compared on the very same trials (tools/paired_trials.py).
+            "successes": [bool(x) for x in successes],
+            "stages": [int(x) for x in stages],
         }
     rates = np.array([env["success_rate"] for env in per_env.values()])
     stage_rates = np.array([env["stage_success"] for env in per_env.values()])
