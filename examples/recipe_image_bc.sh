@@ -8,6 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
 BIN=.venv/bin
+source examples/recipe_lib.sh
 ENVS=0,21,46,63
 EPISODES=${EPISODES:-250}
 DATA=${DATA:-data/images/pp_4env${EPISODES}_panda_dart}
@@ -25,6 +26,7 @@ collect() {
 }
 
 train() {
+  need_datasets "$DATA"
   local last=$OUT/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$OUT/checkpoints/$(printf %06d "$STEPS")/pretrained_model/config.json" ]; then return; fi
   if [ -f "$last" ]; then

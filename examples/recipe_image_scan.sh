@@ -16,6 +16,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
 BIN=.venv/bin
+source examples/recipe_lib.sh
 TASK=${TASK:-pp}
 case "$TASK" in pp) GYM_ID=ScanPickPlace-v0 ;; ppp) GYM_ID=ScanPickPlacePush-v0 ;;
   *) echo "TASK must be pp or ppp, not $TASK" >&2; exit 2 ;; esac
@@ -51,6 +52,7 @@ collect() {
 }
 
 train() {
+  need_datasets $DATA/${TASK}_base_panda_dart $DATA/${TASK}_base_ur5e
   local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$last" ]; then
     $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
@@ -69,6 +71,7 @@ train() {
 validate() {
   # Checkpoint choice on base envs (held-out seeds) beside generalisation on novel validation envs, for the
   # evaluated weights (val/); with the EMA on, the same checkpoints' trained weights too (val_trained/).
+  need_datasets $DATA/${TASK}_base_ur5e $DATA/${TASK}_novel_ur5e
   local val="$BIN/scan-checkpoint-eval --train-dir $OUT/train --task $GYM_ID \
     --set base=$DATA/${TASK}_base_ur5e:$BASE_VAL --set novel=$DATA/${TASK}_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 --batch-size 3"
   if [ -n "${WATCH:-}" ]; then
@@ -82,6 +85,7 @@ validate() {
 test_best() {
   # All 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and K = 1 at
   # CONTROL_TRIALS per env, at the checkpoint `validate` chose. BATCH trials of an env step together.
+  need_datasets $DATA/${TASK}_novel_ur5e
   local ckpt chosen  # the checkpoint `validate` chose (an error if it skipped one)
   chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train" --chosen)
   ckpt=${chosen#* }/pretrained_model

@@ -9,6 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
 BIN=.venv/bin
+source examples/recipe_lib.sh
 DATA=${DATA:-data}
 OUT=${OUT:-outputs/recipe_pp}
 STEPS=${STEPS:-8000}
@@ -31,6 +32,7 @@ collect() {
 }
 
 train() {
+  need_datasets $DATA/pp_base_panda_dart $DATA/pp_base_ur5e
   local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$last" ]; then
     $BIN/lerobot-train --config_path="$last" --resume=true

@@ -13,6 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1
 BIN=.venv/bin
+source examples/recipe_lib.sh
 TASK=${TASK:-pp}
 DATA=${DATA:-data/state}
 OUT=${OUT:-outputs/state_track/$TASK}
@@ -52,6 +53,7 @@ policy_args() {
 }
 
 train() {
+  need_datasets $DATA/${TASK}_base_panda_dart $DATA/${TASK}_base_$DEMOS
   local type
   for type in $TYPES; do
     local run=$OUT/train_$type last=$OUT/train_$type/checkpoints/last/pretrained_model/train_config.json

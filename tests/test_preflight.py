@@ -149,3 +149,15 @@ def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state
     subprocess.run([*base, f"--output-dir={killed}"], env=env, check=True, capture_output=True, timeout=600)
     ours, theirs = (json.loads((d / "results.json").read_text())["shots"]["2"] for d in (killed, clean))
     assert ours["per_env"] == theirs["per_env"] and ours["success_mean"] == theirs["success_mean"]
+
+
+@pytest.mark.parametrize("recipe", ["recipe_image_scan", "recipe_image_bc", "recipe_state", "recipe_pp"])
+def test_recipes_stop_before_training_on_data_not_collected(recipe, tmp_path):
+    """`train` on a DATA folder that was never collected: one line naming it and the fix, exit 2, before
+    lerobot-train starts (it would try the Hub and end in an offline-mode traceback)."""
+    env = {**os.environ, "DATA": str(tmp_path / "none"), "OUT": str(tmp_path / "out")}
+    run = subprocess.run(["bash", str(ROOT / "examples" / f"{recipe}.sh"), "train"], env=env,
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+    assert f"{tmp_path / 'none'}" in run.stderr and f"bash {ROOT}/examples/{recipe}.sh collect" in run.stderr
+    assert not (tmp_path / "out").exists()
