@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -132,6 +133,11 @@ class ScanEnv(gym.Env):
     | `render_size` | int         | `256`       | side of the `render()` frame |
     | `render_obs`  | bool        | `True`      | `False` skips the image observations (zeros) |
     | `obs_type`    | str         | `"pixels_agent_pos"` | `"pixels_agent_pos"`, `"state"` or `"all"` |
+    | `cube_rgba`   | 4 floats    | `None`      | cube colour override; `None`: the split's (see below) |
+
+    The cube is red in base environments and yellow in novel ones (the paper recolours it). ``cube_rgba``
+    paints it another colour, to measure how much a policy rests on the cube's look; the task description
+    keeps the split's colour name, so the split's demonstrations still match.
 
     ## Version History
 
@@ -152,6 +158,7 @@ class ScanEnv(gym.Env):
         render_size: int = 256,
         render_obs: bool = True,
         obs_type: str = "pixels_agent_pos",
+        cube_rgba: Sequence[float] | None = None,
     ) -> None:
         self.task: Task = get_task(task)
         if split not in SPLITS:
@@ -167,6 +174,11 @@ class ScanEnv(gym.Env):
                 raise ValueError(f"`{name}` must be an int in [8, 1024], got {size!r}")
         if obs_type not in OBS_TYPES:
             raise ValueError(f"Unknown obs_type {obs_type!r}; valid: {', '.join(OBS_TYPES)}")
+        if cube_rgba is not None:
+            cube_rgba = tuple(float(c) for c in cube_rgba)
+            if len(cube_rgba) != 4 or not all(0.0 <= c <= 1.0 for c in cube_rgba):
+                raise ValueError(f"`cube_rgba` must be 4 floats in [0, 1] (R, G, B, A), got {cube_rgba!r}")
+        self.cube_rgba = cube_rgba
         self.obs_type = obs_type
         self.robot: Robot = make_robot(robot)
         self.split = split
@@ -207,7 +219,7 @@ class ScanEnv(gym.Env):
             self.robot,
             environment.target,
             environment.distractor,
-            environment.cube_rgba,
+            self.cube_rgba or environment.cube_rgba,
             with_cup=self.task.with_cup,
             max_image_size=max(self.image_size, self.render_size),
             target_first=environment.target_slot == "front",

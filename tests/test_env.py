@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -89,11 +90,27 @@ def test_bad_actions_raise(action: np.ndarray) -> None:
         ({"robot": "kuka"}, "panda, ur5e"),
         ({"task": "stack"}, "pp, ppp"),
         ({"render_mode": "human"}, "rgb_array"),
+        ({"cube_rgba": (1.0, 0.0, 0.0)}, "4 floats"),
+        ({"cube_rgba": (2.0, 0.0, 0.0, 1.0)}, r"in \[0, 1\]"),
     ],
 )
 def test_bad_kwargs_list_valid_values(kwargs: dict, listed: str) -> None:
     with pytest.raises(ValueError, match=listed):
         ScanEnv(**kwargs)
+
+
+def test_cube_rgba_repaints_the_cube_and_keeps_the_task() -> None:
+    """A diagnostic repaint: the novel cube painted the base red; the task (and so its demos) is unchanged."""
+    red = (0.85, 0.10, 0.10, 1.0)
+    plain = ScanEnv(split="novel", env_index=3, render_obs=False)
+    painted = ScanEnv(split="novel", env_index=3, render_obs=False, cube_rgba=red)
+    cube = mujoco.mj_name2id(painted.model, mujoco.mjtObj.mjOBJ_GEOM, "cube")
+    np.testing.assert_allclose(painted.model.geom_rgba[cube], red)
+    assert not np.allclose(plain.model.geom_rgba[cube], red)
+    (_, a), (_, b) = plain.reset(seed=0), painted.reset(seed=0)
+    assert a["task"] == b["task"] and "yellow cube" in b["task"]
+    painted.reset(seed=1, options={"env_index": 4})  # a new environment's scene keeps the colour
+    np.testing.assert_allclose(painted.model.geom_rgba[cube], red)
 
 
 def test_out_of_bounds_actions_are_clipped() -> None:

@@ -74,6 +74,8 @@ class ScanEnvConfig(EnvConfig):
         scenes: "pair" (default): trial seeds are keyed on each environment's bowl pair
             (:mod:`gym_scan.scenes`), so every pair of reverse environments meets its own scenes; "shared":
             trial i starts from the same scene in every environment (results before the pair keying).
+        cube_rgba: paint the cube this colour (R, G, B, A in [0, 1]) instead of the split's: a diagnostic
+            of how much a policy rests on the cube's look (`scan-fewshot-eval --cube-rgba`), not a meta-test.
     """
 
     task: str = "ScanPickPlace-v0"
@@ -86,6 +88,7 @@ class ScanEnvConfig(EnvConfig):
     max_episode_steps: int = 100
     fps: int = 10
     scenes: str = "pair"
+    cube_rgba: list[float] | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -140,7 +143,7 @@ class ScanEnvConfig(EnvConfig):
             "render_mode": "rgb_array",
             "render_size": self.render_size,
             "max_episode_steps": self.max_episode_steps,
-        }
+        } | ({"cube_rgba": self.cube_rgba} if self.cube_rgba is not None else {})
 
     def create_envs(
         self, n_envs: int, use_async_envs: bool = False

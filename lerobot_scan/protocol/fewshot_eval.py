@@ -73,6 +73,7 @@ class FewShotRun:
     render_size: int = 64  # side of the rollout videos' frames (the image size: reused observations)
     trained_weights: bool = False  # an EMA checkpoint's trained weights instead of their average (ablation)
     scenes: str = "pair"  # gym_scan.scenes: trial scenes keyed on the bowl pair, or "shared" by all envs
+    cube_rgba: list[float] | None = None  # a diagnostic: the cube painted this colour, not the split's
 
     def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The `lerobot-eval` command line of one K-shot run over ``env_indices`` (default: the run's)."""
@@ -99,6 +100,8 @@ class FewShotRun:
         ]
         if self.demo_repo_id:
             cmd.append(f"--policy.demo_repo_id={self.demo_repo_id}")
+        if self.cube_rgba is not None:
+            cmd.append(f"--env.cube_rgba=[{','.join(map(str, self.cube_rgba))}]")
         if self.trained_weights:
             cmd.append("--policy.ema_decay=0")  # loads without the average (DemoConditionedPolicy)
         if env_indices is not None:
@@ -124,6 +127,11 @@ class FewShotRun:
                 raise ValueError(
                     f"{info_path} was played with --scenes {scenes}, not {self.scenes}: give another "
                     "--output-dir, or delete it to rerun."
+                )
+            if info.get("cube_rgba") != self.cube_rgba:
+                raise ValueError(
+                    f"{info_path} was played with cube colour {info.get('cube_rgba')}, not {self.cube_rgba}: "
+                    "give another --output-dir, or delete it to rerun."
                 )
             print(f"[scan-fewshot-eval] K={shots}: reusing {info_path}")
             return info
@@ -151,7 +159,7 @@ class FewShotRun:
         # lerobot-eval recorded its video paths inside the .partial folder: point them at the final one.
         partial_info = partial / "eval_info.json"
         info = json.loads(partial_info.read_text().replace(f"{partial}/", f"{output_dir}/"))
-        write_json_atomic(partial_info, {**info, "scenes": self.scenes})
+        write_json_atomic(partial_info, {**info, "scenes": self.scenes, "cube_rgba": self.cube_rgba})
         partial.rename(output_dir)
         return json.loads(info_path.read_text())
 
@@ -237,6 +245,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="pair: each trial's scene keyed on the env's bowl pair (default); shared: trial i of every "
         "env starts from one scene (runs before the pair keying)",
     )
+    p.add_argument(
+        "--cube-rgba",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("R", "G", "B", "A"),
+        help="a diagnostic, not a meta-test: the cube painted this colour instead of the split's (e.g. the "
+        "base split's red, 0.85 0.1 0.1 1, on novel envs); scan-table leaves such runs out",
+    )
     p.add_argument("--output-dir", type=Path, default=Path("outputs/fewshot_eval"))
     return p
 
@@ -276,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         "swapped_demos": args.swap_demos,
         "trained_weights": args.trained_weights,
         "scenes": args.scenes,
+        "cube_rgba": args.cube_rgba,
         **provenance,
         "shots": {},
     }
@@ -295,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         render_size=args.render_size,
         trained_weights=args.trained_weights,
         scenes=args.scenes,
+        cube_rgba=args.cube_rgba,
     )
     for shots in args.shots:
         try:
