@@ -181,3 +181,25 @@ def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path)
     assert result["mcnemar_p"] == 0.5  # 2 discordant trials, both one way: 2 * (1/2)^2
     assert paired.main([str(a), str(b)]) == 0
     assert paired.main([str(a), str(run("c", {0: [True]}, seed=7))]) == 2  # other seeds: other scenes
+
+
+@pytest.mark.parametrize(("split", "fine_tuned"), [("base", False), ("novel", True)])
+def test_provenance_tells_a_continuation_from_the_papers_fine_tuning(tmp_path, split, fine_tuned):
+    """Started from another policy: on base data it is a continuation (``init_from``), on the novel
+    environments' data the paper's fine-tuning; a resumed run (its own checkpoint) is neither."""
+    from lerobot_scan.protocol.provenance import checkpoint_provenance
+
+    data = tmp_path / "data"
+    write_json_atomic(data / "meta" / "scan_collection.json", {"args": {"split": split}})
+    ckpt = tmp_path / "run" / "checkpoints" / "000250" / "pretrained_model"
+    write_json_atomic(ckpt / "config.json", {"type": "scan", "demo_root": str(tmp_path / "pp_base_ur5e")})
+    train = {"dataset": {"repo_id": "local/x", "root": str(data)}, "output_dir": str(tmp_path / "run"),
+             "policy": {"pretrained_path": "checkpoints/scan_pp_image"}}  # fmt: skip
+    write_json_atomic(ckpt / "train_config.json", train)
+    found = checkpoint_provenance(ckpt)
+    assert found["init_from"] == "checkpoints/scan_pp_image" and found["fine_tuned"] is fine_tuned
+    assert found["checkpoint_step"] == 250 and found["train_demo_robot"] == "ur5e"
+    train["policy"]["pretrained_path"] = str(ckpt)
+    write_json_atomic(ckpt / "train_config.json", train)  # a resumed run
+    resumed = checkpoint_provenance(ckpt)
+    assert resumed["init_from"] is None and resumed["fine_tuned"] is False

@@ -32,24 +32,29 @@ _STEP = re.compile(r"checkpoints/(\d+)/pretrained_model/?$")
 
 def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
     """Policy type, observation type, step, whether its weights evaluate as an EMA (``ema``), training
-    dataset, robot of the demos it was trained on and whether it was fine-tuned from another policy, of a
-    pretrained_model folder (None where the folder does not say)."""
+    dataset, robot of the demos it was trained on, the policy its training started from (``init_from``,
+    None for a fresh or resumed run) and whether it was fine-tuned in the paper's sense (started from another
+    policy and trained on the *novel* environments' data), of a pretrained_model folder (None where the
+    folder does not say). A run continued from another on base data (e.g. with new augmentation) has
+    ``init_from`` and is not fine-tuned."""
     policy_path = Path(policy_path)
     exported = policy_path / PROVENANCE_FILE
     if exported.is_file():
         return json.loads(exported.read_text())
     config = json.loads((policy_path / "config.json").read_text())
     step = _STEP.search(policy_path.resolve().as_posix())  # resolve: checkpoints/last links to the step
-    train_dataset, fine_tuned = None, None
+    train_dataset, fine_tuned, init_from = None, None, None
     train_config_path = policy_path / "train_config.json"
     if train_config_path.is_file():
         train_config = json.loads(train_config_path.read_text())
         dataset = train_config.get("dataset") or {}
         train_dataset = dataset.get("repo_id")  # not root: a path of the training machine
-        # A resumed run points pretrained_path at its own checkpoint; a fine-tune at another run's.
+        # A resumed run points pretrained_path at its own checkpoint; a continuation at another run's.
         start = (train_config.get("policy") or {}).get("pretrained_path")
         output_dir = train_config.get("output_dir")
-        fine_tuned = bool(start) and not (output_dir and Path(start).as_posix().startswith(output_dir))
+        if start and not (output_dir and Path(start).as_posix().startswith(output_dir)):
+            init_from = Path(start).as_posix()
+        fine_tuned = init_from is not None and _split(dataset.get("root")) == "novel"
     return {
         "policy_type": config.get("type"),
         "obs_type": config.get("obs_type", "images"),
@@ -58,7 +63,14 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
         "ema": float(config.get("ema_decay") or 0) > 0,
         "train_dataset": train_dataset,
         "fine_tuned": fine_tuned,
+        "init_from": init_from,
     }
+
+
+def _split(dataset_root: str | None) -> str | None:
+    """The split a `gym-scan-collect` dataset was collected on (None if the folder is not here)."""
+    summary = Path(dataset_root or "") / "meta" / "scan_collection.json"
+    return json.loads(summary.read_text())["args"].get("split") if summary.is_file() else None
 
 
 def demo_robot(demo_root: Path) -> str | None:
@@ -87,4 +99,5 @@ def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool)
         "ema": ema,
         "train_dataset": ckpt["train_dataset"],
         "fine_tuned": ckpt["fine_tuned"],
+        "init_from": ckpt.get("init_from"),
     }
