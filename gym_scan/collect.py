@@ -17,6 +17,7 @@ Example::
 from __future__ import annotations
 
 import argparse
+import colorsys
 import contextlib
 import json
 import logging
@@ -75,9 +76,12 @@ EPISODE_ARGS = (
     "action_noise",
     "gripper_flip",
     "obs_type",
+    "cube_colours",
 )
 # What a dataset records: "all" = cameras + agent_pos + environment_state; "state" = no cameras (fast).
 OBS_TYPES = ("all", "state")
+# The cube's colour per episode: the split's (red on base, yellow on novel), or one drawn per playout.
+CUBE_COLOURS = ("split", "random")
 DATASET_ARGS = (*EPISODE_ARGS, "video", "repo_id")
 
 
@@ -102,6 +106,7 @@ class CollectConfig:
     action_noise: float = 0.0
     gripper_flip: float = 0.0
     obs_type: str = "all"
+    cube_colours: str = "split"
     video: bool = False
     workers: int = 1
     max_retries: int = 20
@@ -204,17 +209,30 @@ def _cached_env(cfg: CollectConfig, env_index: int) -> Any:
     return _ENVS[key]
 
 
+def random_cube_rgba(seed: int) -> tuple[float, float, float, float]:
+    """A cube colour drawn from an episode's seed: any hue, saturation and value in [0.5, 1]."""
+    rng = np.random.default_rng([seed, 7919])
+    h, s, v = rng.uniform(0.0, 1.0), rng.uniform(0.5, 1.0), rng.uniform(0.5, 1.0)
+    return (*(round(c, 4) for c in colorsys.hsv_to_rgb(h, s, v)), 1.0)
+
+
 def rollout(
-    env: Any, seed: int, suboptimal: bool, action_noise: float = 0.0, gripper_flip: float = 0.0
+    env: Any,
+    seed: int,
+    suboptimal: bool,
+    action_noise: float = 0.0,
+    gripper_flip: float = 0.0,
+    cube_rgba: tuple[float, ...] | None = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One expert episode: per-frame (observation, expert action, stage in progress) and the final info.
 
     With ``action_noise`` (std in metres) or ``gripper_flip`` (probability per step) the env executes a
-    perturbed action (seeded by ``seed``) and the expert continues from it (``ScriptedExpert.executed``)."""
+    perturbed action (seeded by ``seed``) and the expert continues from it (``ScriptedExpert.executed``);
+    ``cube_rgba`` paints the cube for this episode (the expert does not look at colours)."""
     from gym_scan import ScriptedExpert, depth
     from gym_scan.env import ACTION_HIGH, ACTION_LOW
 
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options={"cube_rgba": cube_rgba} if cube_rgba else None)
     expert = ScriptedExpert(env, suboptimal=suboptimal, seed=seed)
     expert.reset()
     noise_rng = np.random.default_rng([seed, 104729])
@@ -261,7 +279,8 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
     start = time.perf_counter()
     for retry in range(cfg.max_retries + 1):
         seed = episode_seed(cfg.seed, spec.env_index, spec.episode, retry)
-        frames, info = rollout(env, seed, spec.suboptimal, cfg.action_noise, cfg.gripper_flip)
+        rgba = random_cube_rgba(seed) if cfg.cube_colours == "random" else None
+        frames, info = rollout(env, seed, spec.suboptimal, cfg.action_noise, cfg.gripper_flip, rgba)
         if info["is_success"]:
             break
     else:
@@ -281,6 +300,7 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
         "suboptimal": spec.suboptimal,
         "action_noise": cfg.action_noise,
         "gripper_flip": cfg.gripper_flip,
+        "cube_rgba": rgba,  # None: the split's colour
         "length": int(len(frames["action"])),
         "task": env.unwrapped.task_description,
         "env_state_names": env.unwrapped.environment_state_names,
@@ -453,7 +473,12 @@ def write_dataset(cfg: CollectConfig, specs: Iterable[EpisodeSpec], out: Path, s
 
 
 # Arguments added later, with the value that datasets written before them were collected with.
-LATER_ARGS = {"action_noise": 0.0, "gripper_flip": 0.0, "obs_type": "pixels_agent_pos"}
+LATER_ARGS = {
+    "action_noise": 0.0,
+    "gripper_flip": 0.0,
+    "obs_type": "pixels_agent_pos",
+    "cube_colours": "split",
+}
 
 
 def _check_args(found: dict[str, Any], wanted: dict[str, Any], where: Path) -> None:
@@ -553,6 +578,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="all",
         help="all: cameras + agent_pos + environment_state; state: no cameras (renders nothing, fast)",
     )
+    add(
+        "cube_colours",
+        choices=CUBE_COLOURS,
+        default="split",
+        help="split: the split's cube colour (red base, yellow novel); random: one per playout (any hue)",
+    )
     add("image_size", type=int, default=64)
     add("seed", type=int, default=0)
     add("root", type=Path, default=None, help="output folder (default: data/<repo_id name>)")
@@ -595,6 +626,7 @@ def config_from_args(argv: list[str] | None = None) -> CollectConfig:
         action_noise=args.action_noise,
         gripper_flip=args.gripper_flip,
         obs_type=args.obs_type,
+        cube_colours=args.cube_colours,
         video=args.video,
         workers=max(1, args.workers),
         max_retries=args.max_retries,

@@ -49,6 +49,15 @@ def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
+def _check_rgba(rgba: Sequence[float] | None) -> tuple[float, ...] | None:
+    if rgba is None:
+        return None
+    rgba = tuple(float(c) for c in rgba)
+    if len(rgba) != 4 or not all(0.0 <= c <= 1.0 for c in rgba):
+        raise ValueError(f"`cube_rgba` must be 4 floats in [0, 1] (R, G, B, A), got {rgba!r}")
+    return rgba
+
+
 class ScanEnv(gym.Env):
     r"""
     ## Description
@@ -137,7 +146,8 @@ class ScanEnv(gym.Env):
 
     The cube is red in base environments and yellow in novel ones (the paper recolours it). ``cube_rgba``
     paints it another colour, to measure how much a policy rests on the cube's look; the task description
-    keeps the split's colour name, so the split's demonstrations still match.
+    keeps the split's colour name, so the split's demonstrations still match. ``reset(options={"cube_rgba":
+    ...})`` paints it for one episode (``gym-scan-collect --cube-colours random`` randomises it per playout).
 
     ## Version History
 
@@ -174,11 +184,7 @@ class ScanEnv(gym.Env):
                 raise ValueError(f"`{name}` must be an int in [8, 1024], got {size!r}")
         if obs_type not in OBS_TYPES:
             raise ValueError(f"Unknown obs_type {obs_type!r}; valid: {', '.join(OBS_TYPES)}")
-        if cube_rgba is not None:
-            cube_rgba = tuple(float(c) for c in cube_rgba)
-            if len(cube_rgba) != 4 or not all(0.0 <= c <= 1.0 for c in cube_rgba):
-                raise ValueError(f"`cube_rgba` must be 4 floats in [0, 1] (R, G, B, A), got {cube_rgba!r}")
-        self.cube_rgba = cube_rgba
+        self.cube_rgba = _check_rgba(cube_rgba)
         self.obs_type = obs_type
         self.robot: Robot = make_robot(robot)
         self.split = split
@@ -219,7 +225,7 @@ class ScanEnv(gym.Env):
             self.robot,
             environment.target,
             environment.distractor,
-            self.cube_rgba or environment.cube_rgba,
+            environment.cube_rgba,  # painted at every reset (cube_rgba, or the episode's option)
             with_cup=self.task.with_cup,
             max_image_size=max(self.image_size, self.render_size),
             target_first=environment.target_slot == "front",
@@ -236,6 +242,7 @@ class ScanEnv(gym.Env):
         self._tcp = m.site(self.robot.tcp_site).id
         self._front_cam = m.camera("front").id
         self._crop_cam = m.camera("crop").id
+        self._cube_geom = m.geom("cube").id
         self._ik = DLSSolver(m, self._tcp, self._arm_qadr, self._arm_dadr, TCP_QUAT_DOWN)
         if self.robot.name not in _HOME_QPOS:
             home = DLSSolver(m, self._tcp, self._arm_qadr, self._arm_dadr, TCP_QUAT_DOWN, max_iters=500)
@@ -268,6 +275,8 @@ class ScanEnv(gym.Env):
         environment = get_environment(self.split, index)
         if environment != self.environment:
             self._load(environment)
+        rgba = _check_rgba((options or {}).get("cube_rgba")) or self.cube_rgba or environment.cube_rgba
+        self.model.geom_rgba[self._cube_geom] = rgba
 
         m, d, h = self.model, self.data, self.handles
         mujoco.mj_resetData(m, d)

@@ -118,6 +118,25 @@ def test_different_args_on_existing_root_fail(
     assert _collect(datasets["panda"], "panda") == 0  # same arguments: already complete, nothing to do
 
 
+def test_random_cube_colours_change_the_look_not_the_playouts(
+    datasets: dict[str, Path], tmp_path: Path
+) -> None:
+    """--cube-colours random paints each playout's cube a colour drawn from its seed; scenes, the expert's
+    actions and the task strings are those of the same collection in the split's colour."""
+    root = tmp_path / "colours"
+    assert _collect(root, "panda", "--env-indices", "0", "--cube-colours", "random") == 0
+    ours, plain = read_episode_metadata(root), read_episode_metadata(datasets["panda"])[:2]
+    colours = [tuple(r["cube_rgba"]) for r in ours]
+    assert colours == [collect.random_cube_rgba(r["seed"]) for r in ours] and colours[0] != colours[1]
+    assert [r["task"] for r in ours] == [r["task"] for r in plain]
+    assert all(r["cube_rgba"] is None for r in plain)
+    painted, reference = _load(root), _load(datasets["panda"])
+    assert np.array_equal(painted.hf_dataset["action"][:10], reference.hf_dataset["action"][:10])
+    assert (painted[0][FRONT_KEY] - reference[0][FRONT_KEY]).abs().max() > 0.2  # the cube's pixels
+    split_colour = [*ARGS, "--robot", "panda", "--root", str(root), "--env-indices", "0"]
+    assert collect.main(split_colour) == 2  # a folder collected with other colours is refused
+
+
 def _wait_for_staged(staging: Path, proc: subprocess.Popen, timeout: float = 120) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -100,17 +100,24 @@ def test_bad_kwargs_list_valid_values(kwargs: dict, listed: str) -> None:
 
 
 def test_cube_rgba_repaints_the_cube_and_keeps_the_task() -> None:
-    """A diagnostic repaint: the novel cube painted the base red; the task (and so its demos) is unchanged."""
-    red = (0.85, 0.10, 0.10, 1.0)
+    """A diagnostic repaint: the novel cube painted the base red; the task (and so its demos) is unchanged.
+    A reset option paints it for one episode."""
+    red, blue = (0.85, 0.10, 0.10, 1.0), (0.1, 0.2, 0.9, 1.0)
     plain = ScanEnv(split="novel", env_index=3, render_obs=False)
     painted = ScanEnv(split="novel", env_index=3, render_obs=False, cube_rgba=red)
+    (_, a), (_, b) = plain.reset(seed=0), painted.reset(seed=0)
     cube = mujoco.mj_name2id(painted.model, mujoco.mjtObj.mjOBJ_GEOM, "cube")
     np.testing.assert_allclose(painted.model.geom_rgba[cube], red)
     assert not np.allclose(plain.model.geom_rgba[cube], red)
-    (_, a), (_, b) = plain.reset(seed=0), painted.reset(seed=0)
     assert a["task"] == b["task"] and "yellow cube" in b["task"]
     painted.reset(seed=1, options={"env_index": 4})  # a new environment's scene keeps the colour
     np.testing.assert_allclose(painted.model.geom_rgba[cube], red)
+    plain.reset(seed=1, options={"cube_rgba": blue})
+    np.testing.assert_allclose(plain.model.geom_rgba[cube], blue)
+    plain.reset(seed=2)  # for that episode only
+    assert not np.allclose(plain.model.geom_rgba[cube], blue)
+    with pytest.raises(ValueError, match="4 floats"):
+        plain.reset(seed=3, options={"cube_rgba": (1.0, 0.0)})
 
 
 def test_out_of_bounds_actions_are_clipped() -> None:
