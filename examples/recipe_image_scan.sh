@@ -11,7 +11,9 @@
 # Knobs: TASK, OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
 # lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
-# saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default).
+# saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default), CUBES
+# (random: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into its own
+# playout folder; the demos keep the split's colours).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
@@ -21,6 +23,9 @@ TASK=${TASK:-pp}
 case "$TASK" in pp) GYM_ID=ScanPickPlace-v0 ;; ppp) GYM_ID=ScanPickPlacePush-v0 ;;
   *) echo "TASK must be pp or ppp, not $TASK" >&2; exit 2 ;; esac
 DATA=${DATA:-data/images}
+CUBES=${CUBES:-split}
+SUFFIX=$([ "$CUBES" = split ] || echo "_${CUBES}_cubes")
+PLAYOUTS=$DATA/${TASK}_base_panda_dart$SUFFIX PLAYOUT_ID=local/scan_${TASK}_base_panda_dart$SUFFIX
 OUT=${OUT:-outputs/images/scan_$TASK}
 STEPS=${STEPS:-4000}
 EPISODES=${EPISODES:-10}
@@ -44,7 +49,7 @@ collect() {
   # Panda playouts of all 110 base envs (both orders of every bowl pair), noise-injected (DART), one cube
   # position per episode; clean UR5e demos of the base envs (training) and of the novel envs (meta-test).
   $COLLECT --split base --robot panda --episodes-per-env "$EPISODES" --seed 0 --action-noise 0.01 \
-    --gripper-flip 0.01 --root $DATA/${TASK}_base_panda_dart --repo-id local/scan_${TASK}_base_panda_dart
+    --gripper-flip 0.01 --cube-colours "$CUBES" --root "$PLAYOUTS" --repo-id "$PLAYOUT_ID"
   $COLLECT --split base --robot ur5e --episodes-per-env 6 --seed 0 \
     --root $DATA/${TASK}_base_ur5e --repo-id local/scan_${TASK}_base_ur5e
   $COLLECT --split novel --robot ur5e --episodes-per-env 6 --seed 100 \
@@ -52,7 +57,7 @@ collect() {
 }
 
 train() {
-  need_datasets $DATA/${TASK}_base_panda_dart $DATA/${TASK}_base_ur5e
+  need_datasets "$PLAYOUTS" $DATA/${TASK}_base_ur5e
   local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$last" ]; then
     $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
@@ -62,7 +67,7 @@ train() {
       --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 \
       --policy.ema_decay="$EMA" "${AUG[@]}" $EXTRA \
       --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e \
-      --dataset.repo_id=local/scan_${TASK}_base_panda_dart --dataset.root=$DATA/${TASK}_base_panda_dart \
+      --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
       --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed=1 \
       --output_dir=$OUT/train
   fi
