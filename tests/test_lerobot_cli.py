@@ -2,29 +2,15 @@
 a tiny dataset collected by `gym-scan-collect`, offline and on CPU."""
 
 import json
-import os
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
-import torch
-from safetensors.torch import load_file
+from cli_run import BIN, ENV, run
 
 from lerobot_scan.protocol.provenance import FIELDS as PROVENANCE
 
 pytestmark = pytest.mark.slow
-
-BIN = Path(sys.executable).parent
-# One OpenMP thread: tiny steps, and a shared 2-core machine otherwise thrashes.
-ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-
-
-def run(args: list[str], cwd: Path) -> str:
-    proc = subprocess.run(args, cwd=cwd, env=ENV, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, f"{args[0]} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
-    return proc.stdout + proc.stderr
 
 
 @pytest.fixture(scope="module")
@@ -147,101 +133,3 @@ def test_train_then_eval(collected, tmp_path):
         cwd=tmp_path)  # fmt: skip
     tuned = json.loads((ft_dir / "checkpoints/last/pretrained_model/config.json").read_text())
     assert tuned["lr"] == 2e-5 and tuned["demo_root"] == str(collected)
-
-
-@pytest.fixture(scope="module")
-def collected_state(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("data_state") / "pp_novel_panda_state"
-    run([str(BIN / "gym-scan-collect"), "--task", "pp", "--split", "novel", "--robot", "panda", "--obs-type",
-         "state", "--env-indices", "0,7", "--episodes-per-env", "3", "--workers", "1", "--root", str(root)],
-        cwd=root.parent)  # fmt: skip
-    return root
-
-
-@pytest.mark.parametrize("policy_type", ["scan", "bc", "taskemb", "tanet", "metabc-maml", "metabc-daml"])
-def test_state_track_trains_and_evaluates_every_type(policy_type, collected_state, tmp_path):
-    """The state track through the real CLIs: no camera in the data, none in the eval env."""
-    info = json.loads((collected_state / "meta" / "info.json").read_text())
-    assert not any(f.get("dtype") in ("image", "video") for f in info["features"].values())
-    names = info["features"]["observation.environment_state"]["names"]
-    assert names[:4] == ["cube_x", "cube_y", "cube_z", "cube_yaw"] and len(names) == 22
-    type_name, _, algorithm = policy_type.partition("-")
-    train_dir = tmp_path / "train"
-    run([str(BIN / "lerobot-train"), "--dataset.repo_id=local/state", f"--dataset.root={collected_state}",
-         f"--policy.type={type_name}", "--policy.obs_type=state", "--policy.device=cpu",
-         "--policy.push_to_hub=false", "--policy.n_demos=2", "--steps=2", "--save_freq=2", "--batch_size=2",
-         "--num_workers=0", f"--output_dir={train_dir}",
-         *([f"--policy.algorithm={algorithm}"] if algorithm else [])], cwd=tmp_path)  # fmt: skip
-    ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"
-    config = json.loads((ckpt / "config.json").read_text())
-    assert config["obs_type"] == "state"
-    assert set(config["input_features"]) == {"observation.state", "observation.environment_state"}
-    # scan-fewshot-eval picks --env.obs_type=state from the checkpoint; env 7 is env 0 reversed.
-    out_dir = tmp_path / "fewshot"
-    out = run([str(BIN / "scan-fewshot-eval"), f"--policy-path={ckpt}", f"--demo-root={collected_state}",
-               "--shots", "2", "--env-indices=0,7", "--episodes-per-env=1", "--max-episode-steps=3",
-               "--render-size=32", "--swap-demos", f"--output-dir={out_dir}"], cwd=tmp_path)  # fmt: skip
-    assert "--env.obs_type=state" in out
-    results = json.loads((out_dir / "results.json").read_text())
-    assert results["shots"]["2"]["n_envs"] == 2 and results["swapped_demos"]
-    assert results["policy_type"] == type_name and results["obs_type"] == "state"
-    if type_name in ("scan", "tanet"):  # the two that attend: SCAN per demo, TANet over the fused demos
-        vis = tmp_path / "vis"
-        run([str(BIN / "scan-visualize"), f"--policy-path={ckpt}", f"--demo-root={collected_state}",
-             "--n-demos=2", "--env-index=0", "--max-episode-steps=4", f"--output-dir={vis}"],
-            cwd=tmp_path)  # fmt: skip
-        record = json.loads((vis / "attention.json").read_text())
-        assert record["policy_type"] == type_name and (vis / "attention.png").is_file()
-        assert len(record["demos"]) == (2 if type_name == "scan" else 1)
-        assert (vis / "tsne.png").is_file() == (type_name == "scan")
-
-
-# meta-BC: a second-order inner loop under DDP.
-@pytest.mark.parametrize("policy_type", ["scan", "metabc-daml"])
-def test_accelerate_two_processes_train_and_resume(policy_type, collected_state, tmp_path):
-    """LeRobot's multi-process path on CPU: `accelerate launch --multi_gpu` (torchrun, gloo) runs 2 ranks,
-    each with its own demo stream; the checkpoint resumes under the same launcher."""
-    type_name, _, algorithm = policy_type.partition("-")
-    launch = [str(BIN / "accelerate"), "launch", "--multi_gpu", "--num_processes=2", "--num_machines=1",
-              "--mixed_precision=no", "--dynamo_backend=no", "--main_process_port=0"]  # fmt: skip
-    train_dir = tmp_path / "train"
-    out = run([*launch, str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
-               f"--dataset.root={collected_state}", f"--policy.type={type_name}", "--policy.obs_type=state",
-               *([f"--policy.algorithm={algorithm}"] if algorithm else []),
-               "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2", "--steps=2",
-               "--policy.ema_decay=0.99", "--save_freq=2", "--batch_size=2", "--num_workers=0",
-               f"--output_dir={train_dir}"], cwd=tmp_path)  # fmt: skip
-    assert "Effective batch size: 2 x 2 = 4" in out
-    last = train_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
-    out = run([*launch, str(BIN / "lerobot-train"), f"--config_path={last}", "--resume=true", "--steps=4"],
-              cwd=tmp_path)  # fmt: skip
-    assert "Effective batch size: 2 x 2 = 4" in out
-    weights = load_file(train_dir / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors")
-    assert weights["ema.updates"].item() == 4  # lerobot-train updates the weights' EMA, and resumes it
-
-
-def test_kill_9_then_resume_equals_the_uninterrupted_run(collected_state, tmp_path):
-    """`kill -9` during lerobot-train, then `--resume=true`: the final weights (and their EMA) are bit for
-    bit those of the same run uninterrupted; the demo draws continue from the checkpoint's step count."""
-    train = [str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
-             f"--dataset.root={collected_state}", "--policy.type=scan", "--policy.obs_type=state",
-             "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2",
-             "--policy.ema_decay=0.9", "--steps=200", "--save_freq=20", "--batch_size=2", "--num_workers=0",
-             "--seed=3"]  # fmt: skip
-    whole, broken = tmp_path / "whole", tmp_path / "broken"
-    run([*train, f"--output_dir={whole}"], cwd=tmp_path)
-    proc = subprocess.Popen([*train, f"--output_dir={broken}"], cwd=tmp_path, env=ENV,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    first = broken / "checkpoints" / "000020" / "training_state" / "training_step.json"
-    while not first.exists() and proc.poll() is None:
-        time.sleep(0.05)
-    proc.kill()  # SIGKILL: no clean-up of any kind
-    proc.wait()
-    assert not (broken / "checkpoints" / "000200").exists(), "the run ended before it could be killed"
-    last = broken / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
-    run([str(BIN / "lerobot-train"), f"--config_path={last}", "--resume=true"], cwd=tmp_path)
-    final = "checkpoints/000200/pretrained_model"
-    a, b = load_file(whole / final / "model.safetensors"), load_file(broken / final / "model.safetensors")
-    assert a.keys() == b.keys() and any(k.startswith("ema.") for k in a)
-    assert all(torch.equal(a[k], b[k]) for k in a), [k for k in a if not torch.equal(a[k], b[k])][:5]
-    assert json.loads((broken / final / "demo_draws.json").read_text()) == {"steps": 200}
