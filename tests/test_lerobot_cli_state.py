@@ -89,12 +89,18 @@ def test_accelerate_two_processes_train_and_resume(policy_type, collected_state,
 
 def test_kill_9_then_resume_equals_the_uninterrupted_run(collected_state, tmp_path):
     """`kill -9` during lerobot-train, then `--resume=true`: the final weights (and their EMA) are bit for
-    bit those of the same run uninterrupted; the demo draws continue from the checkpoint's step count."""
+    bit those of the same run uninterrupted; the demo draws continue from the checkpoint's step count.
+    Batches of one keep all 200 steps inside the first epoch (201 frames) wherever the kill lands: LeRobot
+    0.6.1 resumes a later epoch with the first epoch's order (accelerate's DataLoaderShard calls
+    ``sampler.set_epoch(0)`` after a restart, over the epoch ``EpisodeAwareSampler.load_state_dict`` set;
+    docs/reliability.md)."""
     train = [str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
              f"--dataset.root={collected_state}", "--policy.type=scan", "--policy.obs_type=state",
              "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2",
-             "--policy.ema_decay=0.9", "--steps=200", "--save_freq=20", "--batch_size=2", "--num_workers=0",
+             "--policy.ema_decay=0.9", "--steps=200", "--save_freq=20", "--batch_size=1", "--num_workers=0",
              "--seed=3"]  # fmt: skip
+    frames = json.loads((collected_state / "meta" / "info.json").read_text())["total_frames"]
+    assert frames > 200, f"{frames} frames: 200 steps of one sample would leave the first epoch"
     whole, broken = tmp_path / "whole", tmp_path / "broken"
     run([*train, f"--output_dir={whole}"], cwd=tmp_path)
     proc = subprocess.Popen([*train, f"--output_dir={broken}"], cwd=tmp_path, env=ENV,
