@@ -203,3 +203,11 @@ def test_provenance_tells_a_continuation_from_the_papers_fine_tuning(tmp_path, s
     write_json_atomic(ckpt / "train_config.json", train)  # a resumed run
     resumed = checkpoint_provenance(ckpt)
     assert resumed["init_from"] is None and resumed["fine_tuned"] is False
+
+
+def test_exported_provenance_names_no_training_machine_folder():
+    from lerobot_scan.protocol.provenance import portable_init_from
+
+    assert portable_init_from("checkpoints/scan_pp_image") == "checkpoints/scan_pp_image"  # shipped here
+    long = "/work/main/outputs/images/scan_pp_cubes/train/checkpoints/004000/pretrained_model"
+    assert portable_init_from(long) == "scan_pp_cubes" and portable_init_from(None) is None

@@ -27,7 +27,7 @@ from safetensors.torch import load_file, save_file
 
 from lerobot_scan.policies.common import card as card_sections
 from lerobot_scan.policies.common import ema
-from lerobot_scan.protocol.provenance import PROVENANCE_FILE, checkpoint_provenance
+from lerobot_scan.protocol.provenance import PROVENANCE_FILE, checkpoint_provenance, portable_init_from
 
 KEPT = ("config.json", "model.safetensors")
 
@@ -70,6 +70,7 @@ def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] |
         if path.name in KEPT or path.name.startswith("policy_"):  # processors: policy_*.json/.safetensors
             shutil.copy2(path, partial / path.name)
     provenance = checkpoint_provenance(src)
+    provenance["init_from"] = portable_init_from(provenance.get("init_from"))
     config = json.loads((partial / "config.json").read_text())
     # No path of the training machine: the demos are given at evaluation and the folder is its own source.
     config["demo_root"] = config["demo_repo_id"] = config["pretrained_path"] = None

@@ -67,6 +67,17 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
     }
 
 
+def portable_init_from(init_from: str | None) -> str | None:
+    """``init_from`` as a shipped folder may record it: a folder of this repo's ``checkpoints/`` as it is,
+    any other (a training machine's) by its run's name only, e.g. ``outputs/x/train/checkpoints/000250/
+    pretrained_model`` -> ``x``."""
+    if init_from is None or init_from.startswith("checkpoints/"):
+        return init_from
+    skip = {"pretrained_model", "checkpoints", "last", "train", ""}
+    parts = [p for p in reversed(Path(init_from).parts) if p not in skip and not p.isdigit()]
+    return parts[0] if parts else None
+
+
 def _split(dataset_root: str | None) -> str | None:
     """The split a `gym-scan-collect` dataset was collected on (None if the folder is not here)."""
     summary = Path(dataset_root or "") / "meta" / "scan_collection.json"
