@@ -1,5 +1,7 @@
 """The `scan` env config builds per-environment vector envs, async ones included (lerobot-eval's default)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -46,3 +48,25 @@ def test_an_ended_trial_is_frozen_until_the_next_rollout():
         assert vec.envs[0].unwrapped.episode_steps == 0
     finally:
         vec.close()
+
+
+def test_cube_rgba_reaches_the_envs_from_the_command_line():
+    """`scan-fewshot-eval --cube-rgba` -> `--env.cube_rgba=[...]` (parsed by LeRobot's draccus) -> every
+    sub-env paints its cube that colour; without it the split's colour and no kwarg."""
+    import draccus
+
+    from lerobot_scan.protocol.fewshot_eval import FewShotRun
+
+    shipped = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_image"
+    red = [0.85, 0.1, 0.1, 1.0]
+    run = FewShotRun(policy_path=shipped, task="ScanPickPlace-v0", demo_root="d", cube_rgba=red)
+    flag = next(a for a in run.command(5, "out") if a.startswith("--env.cube_rgba="))
+    assert flag == "--env.cube_rgba=[0.85,0.1,0.1,1.0]"
+    cfg = draccus.parse(ScanEnvConfig, args=["--env_indices=[3]", flag.replace("--env.", "--")])
+    assert cfg.cube_rgba == [0.85, 0.1, 0.1, 1.0] and cfg.gym_kwargs["cube_rgba"] == cfg.cube_rgba
+    env = cfg.create_envs(1)["ScanPickPlace-v0"][3]
+    env.reset(seed=0)
+    sub = env.envs[0].unwrapped
+    np.testing.assert_allclose(sub.model.geom_rgba[sub.model.geom("cube").id], cfg.cube_rgba)
+    env.close()
+    assert "cube_rgba" not in ScanEnvConfig().gym_kwargs
