@@ -7,17 +7,16 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_run import BIN, ENV
 
 from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 
 ROOT = Path(__file__).resolve().parent.parent
 STATE_CKPT = ROOT / "checkpoints" / "scan_pp_state"
 IMAGE_CKPT = ROOT / "checkpoints" / "scan_pp_image"
-BIN = Path(sys.executable).parent
 
 
 @pytest.fixture(scope="module")
@@ -130,10 +129,9 @@ def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state
     base = [str(BIN / "scan-fewshot-eval"), f"--policy-path={STATE_CKPT}", f"--demo-root={state_demos}",
             "--env-indices=0,7,12", "--shots", "2", "--episodes-per-env=2", "--max-episode-steps=20",
             "--workers=3", "--render-size=32"]  # fmt: skip
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     clean, killed = tmp_path / "clean", tmp_path / "killed"
-    subprocess.run([*base, f"--output-dir={clean}"], env=env, check=True, capture_output=True, timeout=600)
-    proc = subprocess.Popen([*base, f"--output-dir={killed}"], env=env, stdout=subprocess.DEVNULL,
+    subprocess.run([*base, f"--output-dir={clean}"], env=ENV, check=True, capture_output=True, timeout=600)
+    proc = subprocess.Popen([*base, f"--output-dir={killed}"], env=ENV, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
     pattern = f"output_dir={killed}/k2.partial/part1"
     deadline, victim = time.monotonic() + 120, None
@@ -146,7 +144,7 @@ def test_a_killed_worker_leaves_no_result_and_the_rerun_equals_a_clean_run(state
     _, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 1 and "exited with -9; rerun the same command" in stderr.splitlines()[-1]
     assert not (killed / "results.json").exists() and not (killed / "k2").exists()
-    subprocess.run([*base, f"--output-dir={killed}"], env=env, check=True, capture_output=True, timeout=600)
+    subprocess.run([*base, f"--output-dir={killed}"], env=ENV, check=True, capture_output=True, timeout=600)
     ours, theirs = (json.loads((d / "results.json").read_text())["shots"]["2"] for d in (killed, clean))
     assert ours["per_env"] == theirs["per_env"] and ours["success_mean"] == theirs["success_mean"]
 

@@ -66,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         if "policy_path" not in results or not missing:
             continue
         head = {k: v for k, v in results.items() if k != "shots"}
-        fields = {**{k: inferred(results)[k] for k in missing}, "provenance_backfilled": True}
+        found = inferred(results)
+        fields = {**{k: found[k] for k in missing}, "provenance_backfilled": True}
         write_json_atomic(path, {**head, **fields, "shots": results.get("shots", {})})
         done += 1
         print(f"{path}: {fields}")

@@ -108,6 +108,10 @@ class FewShotRun:
             cmd.append(f"--env.env_indices=[{','.join(map(str, env_indices))}]")
         return cmd
 
+    def recorded(self) -> dict[str, Any]:
+        """What changes a trial beyond its seed, kept in eval_info.json: a finished K is reused only alike."""
+        return {"scenes": self.scenes, "cube_rgba": self.cube_rgba}
+
     def run(self, shots: int, output_dir: Path) -> dict[str, Any]:
         """Run (or reuse, if `output_dir/eval_info.json` exists) the K-shot evaluation; return eval_info."""
         info_path = output_dir / "eval_info.json"
@@ -122,17 +126,14 @@ class FewShotRun:
                     f"{info_path} holds {found} episodes, not {expected} ({len(indices)} environments x "
                     f"{self.episodes_per_env} trials): give another --output-dir, or delete it to rerun."
                 )
-            scenes = info.get("scenes", "shared")  # runs before the pair keying recorded none
-            if scenes != self.scenes:
-                raise ValueError(
-                    f"{info_path} was played with --scenes {scenes}, not {self.scenes}: give another "
-                    "--output-dir, or delete it to rerun."
-                )
-            if info.get("cube_rgba") != self.cube_rgba:
-                raise ValueError(
-                    f"{info_path} was played with cube colour {info.get('cube_rgba')}, not {self.cube_rgba}: "
-                    "give another --output-dir, or delete it to rerun."
-                )
+            # Runs before the pair keying recorded no scenes ("shared"), before --cube-rgba no colour.
+            for flag, wanted in self.recorded().items():
+                played = info.get(flag, "shared" if flag == "scenes" else None)
+                if played != wanted:
+                    raise ValueError(
+                        f"{info_path} was played with --{flag.replace('_', '-')} {played}, not {wanted}: "
+                        "give another --output-dir, or delete it to rerun."
+                    )
             print(f"[scan-fewshot-eval] K={shots}: reusing {info_path}")
             return info
         partial = output_dir.with_name(output_dir.name + ".partial")
@@ -159,7 +160,7 @@ class FewShotRun:
         # lerobot-eval recorded its video paths inside the .partial folder: point them at the final one.
         partial_info = partial / "eval_info.json"
         info = json.loads(partial_info.read_text().replace(f"{partial}/", f"{output_dir}/"))
-        write_json_atomic(partial_info, {**info, "scenes": self.scenes, "cube_rgba": self.cube_rgba})
+        write_json_atomic(partial_info, {**info, **self.recorded()})
         partial.rename(output_dir)
         return json.loads(info_path.read_text())
 

@@ -100,15 +100,8 @@ def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool)
     ckpt = checkpoint_provenance(policy_path)
     # --trained-weights drops a training checkpoint's average; an exported folder's is baked into its weights.
     exported = (Path(policy_path) / PROVENANCE_FILE).is_file()
-    ema = ckpt["ema"] and (exported or not trained_weights)
     return {
-        "policy_type": ckpt["policy_type"],
-        "obs_type": ckpt["obs_type"],
+        **{key: ckpt.get(key) for key in (*FIELDS, "init_from")},
         "demo_robot": demo_robot(demo_root),
-        "train_demo_robot": ckpt.get("train_demo_robot"),
-        "checkpoint_step": ckpt["checkpoint_step"],
-        "ema": ema,
-        "train_dataset": ckpt["train_dataset"],
-        "fine_tuned": ckpt["fine_tuned"],
-        "init_from": ckpt.get("init_from"),
+        "ema": ckpt["ema"] and (exported or not trained_weights),
     }

@@ -37,10 +37,10 @@ def summarize_eval_info(eval_info: dict[str, Any], num_stages: int) -> dict[str,
 
     Returns:
         A dict with `per_env` (success rate, stage rates and each trial's success and stage reached, per
-        environment), `success_mean` /
-        `success_std` over environments (the paper's "mean ± std"), `stage_success_mean` (fraction of
-        episodes that reached at least stage k, k = 1..num_stages, averaged over environments), the pooled
-        episode count and a Wilson interval of the pooled success rate.
+        environment), `success_mean` / `success_std` over environments (the paper's "mean ± std"),
+        `stage_success_mean` (fraction of episodes that reached at least stage k, k = 1..num_stages,
+        averaged over environments), the pooled episode count and a Wilson interval of the pooled success
+        rate.
     """
     per_task = eval_info.get("per_task")
     if not per_task:
