@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 from huggingface_hub import ModelCard
 
+from lerobot_scan.checksums import verify
+
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / "checkpoints" / "scan_pp_state"
 RESULTS = ROOT / "results" / "state_track" / "pp" / "test_scan_ur5e" / "results.json"
@@ -84,6 +86,10 @@ def test_scan_export_card_carries_the_measured_meta_test(tmp_path, capsys):
     assert ModelCard(text).data.library_name == "lerobot"
     provenance = json.loads((dst / "provenance.json").read_text())  # what results.json records of it
     assert provenance["policy_type"] == "scan" and provenance["checkpoint_step"] == 3000
+    sums = (dst / "SHA256SUMS").read_text()  # every tensor file, in sha256sum's format
+    assert sorted(line.split()[1] for line in sums.splitlines()) == sorted(
+        p.name for p in dst.glob("*.safetensors")
+    )
     assert export([str(SHIPPED), str(tmp_path / "x"), "--results", str(tmp_path / "missing.json")]) == 2
     assert "missing.json" in capsys.readouterr().err and not (tmp_path / "x").exists()
 
@@ -104,3 +110,5 @@ def test_shipped_folders_hold_no_training_machine_path(folder):
     texts = [p.read_text() for p in (ROOT / "checkpoints" / folder).glob("*.json")]
     for marker in ('"outputs/', '"data/', "/tmp/", "/root/", "/home/", "/work/"):
         assert not any(marker in text for text in texts), f"{folder} holds a path with {marker}"
+    verify(ROOT / "checkpoints" / folder)  # and its tensor files are the ones exported
+    assert "model.safetensors" in (ROOT / "checkpoints" / folder / "SHA256SUMS").read_text()

@@ -59,6 +59,26 @@ def test_bad_checkpoints_are_named(tmp_path):
         check_checkpoint(tmp_path)
 
 
+def test_tampered_weights_are_refused_by_the_checks_and_by_every_load(tmp_path):
+    """Values changed, header intact: the file still parses, only the exported folder's SHA256SUMS tells."""
+    from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
+
+    bad = tmp_path / "ckpt"
+    shutil.copytree(STATE_CKPT, bad)
+    weights = bytearray((bad / "model.safetensors").read_bytes())
+    weights[-1] ^= 0xFF  # the last byte of the last tensor
+    (bad / "model.safetensors").write_bytes(bytes(weights))
+    with pytest.raises(ValueError, match=r"model.safetensors does not match its SHA-256 in .*SHA256SUMS"):
+        check_checkpoint(bad)
+    with pytest.raises(ValueError, match=r"model.safetensors does not match its SHA-256"):
+        ScanPolicy.from_pretrained(bad)
+    (bad / "policy_preprocessor_step_3_normalizer_processor.safetensors").unlink()
+    (bad / "model.safetensors").write_bytes((STATE_CKPT / "model.safetensors").read_bytes())
+    with pytest.raises(ValueError, match=r"normalizer_processor.safetensors is missing"):
+        check_checkpoint(bad)
+    ScanPolicy.from_pretrained(bad)  # the weights themselves are intact again
+
+
 def test_missing_demos_stop_the_meta_test_in_one_line(state_demos, tmp_path):
     proc = subprocess.run(
         [str(BIN / "scan-fewshot-eval"), f"--policy-path={STATE_CKPT}", f"--demo-root={state_demos}",

@@ -25,6 +25,7 @@ from typing import Any
 
 from safetensors.torch import load_file, save_file
 
+from lerobot_scan import checksums
 from lerobot_scan.policies.common import card as card_sections
 from lerobot_scan.policies.common import ema
 from lerobot_scan.protocol.provenance import PROVENANCE_FILE, checkpoint_provenance, portable_init_from
@@ -81,6 +82,7 @@ def export(src: Path, dst: Path, card: dict[str, Any], results: dict[str, Any] |
     (partial / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=4) + "\n")
     (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
     (partial / "README.md").write_text(model_card(config, card, results))
+    checksums.write_sums(partial)
     shutil.rmtree(dst, ignore_errors=True)
     partial.rename(dst)
     return dst

@@ -15,6 +15,7 @@ import pandas as pd
 
 from gym_scan.bowls import get_environment
 from gym_scan.tasks import get_task
+from lerobot_scan import checksums
 from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
 
 POLICY_TYPES = ("scan", "bc", "taskemb", "tanet", "metabc")
@@ -22,7 +23,8 @@ POLICY_TYPES = ("scan", "bc", "taskemb", "tanet", "metabc")
 
 def check_checkpoint(policy_path: Path) -> dict[str, Any]:
     """The checkpoint's config, after checking that it is a pretrained_model folder of one of our policy
-    types whose weights file is a readable safetensors file (its header is parsed, not the tensors)."""
+    types whose weights file is a readable safetensors file (its header is parsed, not the tensors) and,
+    for an exported folder, whose tensor files match their SHA-256 sums."""
     from safetensors import safe_open
 
     policy_path = Path(policy_path)
@@ -46,6 +48,7 @@ def check_checkpoint(policy_path: Path) -> dict[str, Any]:
             f.keys()
     except Exception as e:  # safetensors raises its own error types for a truncated or foreign file
         raise ValueError(f"{weights} is not a readable safetensors file ({e}): re-export it.") from None
+    checksums.verify(policy_path)
     return config
 
 

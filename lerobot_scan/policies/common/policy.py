@@ -23,6 +23,8 @@ from lerobot.utils.device_utils import resolve_safetensors_device
 from safetensors.torch import load_file
 from torch import Tensor, nn
 
+from lerobot_scan import checksums
+
 from . import card
 from .actor import ActorNet, HeadOutput, actor_losses
 from .config import DemoConditionedConfig
@@ -517,7 +519,9 @@ class DemoConditionedPolicy(PreTrainedPolicy):
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         """Load weights strictly: LeRobot's default (strict=False) only warns, which would silently run a
-        randomly initialised module when the checkpoint does not match the config."""
+        randomly initialised module when the checkpoint does not match the config. An exported folder's
+        weights are checked against its SHA-256 sums first."""
+        checksums.verify(Path(model_file).parent, [Path(model_file).name])
         state = load_file(model_file, device=resolve_safetensors_device(map_location))
         if model._weight_average() is None:  # ema_decay=0 on an EMA checkpoint: its trained weights
             state = {k: v for k, v in state.items() if not k.startswith(EMA_PREFIX)}
