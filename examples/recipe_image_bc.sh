@@ -21,7 +21,7 @@ EXTRA=${EXTRA:-}
 collect() {
   # Noise-injected Panda playouts (DART: executed expert + N(0, 1 cm), 1 % gripper flips). Every episode draws
   # its own cube position: 1,000 of them, where 160 gave the probe 2.0 cm on held-out episodes.
-  $BIN/gym-scan-collect --task pp --split base --robot panda --env-indices $ENVS --episodes-per-env "$EPISODES" \
+  scan_collect --task pp --split base --robot panda --env-indices $ENVS --episodes-per-env "$EPISODES" \
     --action-noise 0.01 --gripper-flip 0.01 --seed 0 --workers 2 --root "$DATA" --repo-id $REPO
 }
 

@@ -43,7 +43,7 @@ if [ "$HUE" != 0 ]; then
 fi
 NOVEL_VAL=3,7,18,22,33,37,48,52  # one novel env per target bowl, 4 front + 4 rear targets
 BASE_VAL=0,10,21,23,46,63,77,98  # base envs of training (held-out trial seeds): 4 front, 4 rear, one pair
-COLLECT="$BIN/gym-scan-collect --task $TASK --env-indices all --workers 2"
+COLLECT="scan_collect --task $TASK --env-indices all --workers 2"
 
 collect() {
   # Panda playouts of all 110 base envs (both orders of every bowl pair), noise-injected (DART), one cube

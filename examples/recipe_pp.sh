@@ -19,15 +19,15 @@ BASE_VAL=0,10,21,23,46,63,77,98           # base envs of training (held-out tria
 
 collect() {
   # Novel-split UR5e demos: what the policy is conditioned on at meta-test (different expert).
-  $BIN/gym-scan-collect --task pp --split novel --robot ur5e --env-indices all --episodes-per-env 6 \
+  scan_collect --task pp --split novel --robot ur5e --env-indices all --episodes-per-env 6 \
     --seed 100 --root $DATA/pp_novel_ur5e --repo-id local/scan_pp_novel_ur5e --workers 2
   # Panda playouts of all 110 base envs (both orders of every bowl pair), noise-injected (DART): the env
   # executes the expert's action + N(0, 1 cm) and a 1 % gripper flip, the dataset records the expert's.
-  $BIN/gym-scan-collect --task pp --split base --robot panda --env-indices all --episodes-per-env 16 \
+  scan_collect --task pp --split base --robot panda --env-indices all --episodes-per-env 16 \
     --seed 0 --action-noise 0.01 --gripper-flip 0.01 --root $DATA/pp_base_panda_dart \
     --repo-id local/scan_pp_base_panda_dart --workers 2
   # Clean UR5e demos of the same base envs: the training-time demonstrations (different expert).
-  $BIN/gym-scan-collect --task pp --split base --robot ur5e --env-indices all --episodes-per-env 6 \
+  scan_collect --task pp --split base --robot ur5e --env-indices all --episodes-per-env 6 \
     --seed 0 --root $DATA/pp_base_ur5e --repo-id local/scan_pp_base_ur5e --workers 2
 }
 

@@ -29,7 +29,7 @@ TYPES=${TYPES:-"scan bc taskemb tanet metabc"}
 DEMOS=${DEMOS:-ur5e}
 GYM_ID=$([ "$TASK" = ppp ] && echo ScanPickPlacePush-v0 || echo ScanPickPlace-v0)
 BASE_VAL=0,10,21,23,46,63,77,98  # base envs for checkpoint choice (held-out trial seeds): 4 front, 4 rear, one pair
-COLLECT="$BIN/gym-scan-collect --task $TASK --obs-type state --env-indices all --workers 2"
+COLLECT="scan_collect --task $TASK --obs-type state --env-indices all --workers 2"
 
 collect() {
   # Panda playouts of all 110 base envs, noise-injected (DART: execute expert + N(0, 1 cm), 1 % gripper flip).

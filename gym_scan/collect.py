@@ -497,10 +497,7 @@ def collect(cfg: CollectConfig) -> Path:
     started = time.perf_counter()
     staging = cfg.staging
     if cfg.root.exists():
-        summary_path = cfg.root / SUMMARY_FILE
-        if not summary_path.exists():
-            raise CollectError(f"{cfg.root} exists but is not a gym-scan-collect dataset (no {SUMMARY_FILE})")
-        _check_args(json.loads(summary_path.read_text())["args"], cfg.fingerprint(DATASET_ARGS), cfg.root)
+        check_collected(cfg)
         if staging.exists():
             shutil.rmtree(staging)  # killed between the final rename and the cleanup
         logger.info("%s is already complete", cfg.root)
@@ -521,6 +518,19 @@ def collect(cfg: CollectConfig) -> Path:
         write_dataset(cfg, staged, out, started)
     os.replace(out, cfg.root)
     shutil.rmtree(staging)
+    return cfg.root
+
+
+def check_collected(cfg: CollectConfig) -> Path:
+    """`--check`: the finished root of `cfg` if it was collected with the same arguments (what the recipes'
+    train and test steps ask before they read a dataset); CollectError otherwise, collecting nothing."""
+    summary_path = cfg.root / SUMMARY_FILE
+    if cfg.root.exists() and not summary_path.exists():
+        raise CollectError(f"{cfg.root} exists but is not a gym-scan-collect dataset (no {SUMMARY_FILE})")
+    if not summary_path.exists():
+        staged = f" (partly staged in {cfg.staging})" if cfg.staging.exists() else ""
+        raise CollectError(f"{cfg.root} is not collected yet{staged}: run the same command without --check")
+    _check_args(json.loads(summary_path.read_text())["args"], cfg.fingerprint(DATASET_ARGS), cfg.root)
     return cfg.root
 
 
@@ -591,12 +601,16 @@ def build_parser() -> argparse.ArgumentParser:
     add("video", action="store_true", help="store cameras as AV1 MP4 instead of PNG in parquet")
     add("workers", type=int, default=min(2, os.cpu_count() or 1), help="rollout processes")
     add("max_retries", type=int, default=20, help="failed expert attempts allowed per demo before giving up")
+    add(
+        "check",
+        action="store_true",
+        help="collect nothing: exit 0 if --root is complete and was collected with these arguments, else 2",
+    )
     return parser
 
 
-def config_from_args(argv: list[str] | None = None) -> CollectConfig:
-    """Parse the CLI, apply the preset, validate, and fill the default root/repo_id."""
-    args = build_parser().parse_args(argv)
+def config_from_args(args: argparse.Namespace) -> CollectConfig:
+    """Apply the preset to the parsed CLI, validate, and fill the default root/repo_id."""
     preset = PRESETS[args.preset]
     env_text = args.env_indices if args.env_indices is not None else preset["env_indices"]
     episodes = args.episodes_per_env if args.episodes_per_env is not None else preset["episodes_per_env"]
@@ -642,8 +656,9 @@ def main(argv: list[str] | None = None) -> int:
 
     datasets.disable_progress_bars()  # one "Map" bar per saved episode would drown the collection bar
     try:
-        cfg = config_from_args(argv)
-        root = collect(cfg)
+        args = build_parser().parse_args(argv)
+        cfg = config_from_args(args)
+        root = check_collected(cfg) if args.check else collect(cfg)
     except CollectError as e:
         print(f"gym-scan-collect: error: {e}", file=sys.stderr)
         return 2

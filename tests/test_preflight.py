@@ -179,3 +179,26 @@ def test_recipes_stop_before_training_on_data_not_collected(recipe, tmp_path):
     assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
     assert f"{tmp_path / 'none'}" in run.stderr and f"bash {ROOT}/examples/{recipe}.sh collect" in run.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_recipes_stop_before_training_on_data_collected_with_other_knobs(tmp_path):
+    """`train` on a DATA folder collected with other knobs (here 1 playout of 1 env, where the recipe's are
+    250 of each of 4): gym-scan-collect --check names what differs in one line, exit 2, before lerobot-train
+    starts. With the knobs it was collected with, --check passes; on a folder not collected, it fails."""
+    from gym_scan.collect import main as collect
+
+    data = tmp_path / "bc_data"
+    knobs = ["--task", "pp", "--split", "base", "--robot", "panda", "--obs-type", "state", "--env-indices",
+             "0", "--episodes-per-env", "1", "--repo-id", "local/scan_pp_4env250_panda_dart"]  # fmt: skip
+    assert collect([*knobs, "--workers", "1", "--root", str(data)]) == 0
+    env = {**os.environ, "DATA": str(data), "OUT": str(tmp_path / "out")}
+    run = subprocess.run(["bash", str(ROOT / "examples" / "recipe_image_bc.sh"), "train"], env=env,
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+    assert f"{data} was created with different arguments" in run.stderr
+    assert "env_indices: existing=[0] requested=[0, 21, 46, 63]" in run.stderr
+    assert "episodes_per_env: existing=1 requested=250" in run.stderr
+    assert not (tmp_path / "out").exists()
+    assert collect([*knobs, "--check", "--root", str(data)]) == 0
+    assert collect([*knobs, "--check", "--root", str(tmp_path / "none")]) == 2
+    assert not (tmp_path / "none").exists()
