@@ -18,8 +18,9 @@ Two tracks run by default (`--track both`):
   `checkpoints/scan_pp_state` evaluated the same way.
 - **images** (the paper's inputs): the tiny embedded pipeline, which proves every stage works in minutes
   and is far too small to learn the task, the shipped image SCAN `checkpoints/scan_pp_image` on the same
-  novel environments and demos (71 % on all 56: results/perception/), then the shipped image BC
-  `checkpoints/bc_pp_image` (BC from the cameras alone) on the 4 base environments it was trained on.
+  novel environments and demos (84.55 % on all 56 x 20: results/image_track/random_cubes/), then the
+  shipped image BC `checkpoints/bc_pp_image` (BC from the cameras alone) on the 4 base environments it was
+  trained on.
 
 It ends in one page, `<output-dir>/report.html` (`scan-report` over all of it), whose path it prints last.
 Every step is skipped when its output is already complete, so an interrupted run continues where it stopped.

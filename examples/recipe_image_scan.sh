@@ -3,8 +3,10 @@
 # position loss, vision lr 1e-3, no dropout, windows of 8) on all 110 base environments with UR5e demos, for
 # pick & place (TASK=pp, the default) or pick & place & push (TASK=ppp),
 # validated on base and novel environments, meta-tested on the 56 novel ones with scenes keyed on each
-# environment's bowl pair. The defaults are the run of checkpoints/scan_pp_image (10 playouts per env, 4,000
-# steps, no EMA): recipe v2 (EMA=0.999 EPISODES=20) fits the base envs better and generalises worse
+# environment's bowl pair. The defaults are the run of checkpoints/scan_pp_image (10 playouts per env, each
+# with a cube of its own colour, 6,000 steps, no EMA; 84.55 % on 56 x 20): with the split's red cube in every
+# playout (CUBES=split, 4,000 steps) the policy finds the cube by its colour and misses the novel yellow one
+# (70.98 %); recipe v2 (EMA=0.999 EPISODES=20) fits the base envs better and generalises worse
 # (results/image_track/). Every step resumes; a DATA folder collected with other knobs is refused, not reused.
 # Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
@@ -12,8 +14,8 @@
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
 # lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
 # saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default), CUBES
-# (random: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into its own
-# playout folder; the demos keep the split's colours).
+# (random, the default: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into
+# its own playout folder; split: the split's colour; the demos keep the split's colours either way).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
@@ -23,11 +25,11 @@ TASK=${TASK:-pp}
 case "$TASK" in pp) GYM_ID=ScanPickPlace-v0 ;; ppp) GYM_ID=ScanPickPlacePush-v0 ;;
   *) echo "TASK must be pp or ppp, not $TASK" >&2; exit 2 ;; esac
 DATA=${DATA:-data/images}
-CUBES=${CUBES:-split}
+CUBES=${CUBES:-random}
 SUFFIX=$([ "$CUBES" = split ] || echo "_${CUBES}_cubes")
 PLAYOUTS=$DATA/${TASK}_base_panda_dart$SUFFIX PLAYOUT_ID=local/scan_${TASK}_base_panda_dart$SUFFIX
 OUT=${OUT:-outputs/images/scan_$TASK}
-STEPS=${STEPS:-4000}
+STEPS=${STEPS:-6000}
 EPISODES=${EPISODES:-10}
 EMA=${EMA:-0}  # >0: train an EMA of the weights and evaluate it (steadier in the state track; see above)
 TRIALS=${TRIALS:-20}
