@@ -525,9 +525,9 @@ def check_collected(cfg: CollectConfig) -> Path:
     """`--check`: the finished root of `cfg` if it was collected with the same arguments (what the recipes'
     train and test steps ask before they read a dataset); CollectError otherwise, collecting nothing."""
     summary_path = cfg.root / SUMMARY_FILE
-    if cfg.root.exists() and not summary_path.exists():
-        raise CollectError(f"{cfg.root} exists but is not a gym-scan-collect dataset (no {SUMMARY_FILE})")
     if not summary_path.exists():
+        if cfg.root.exists():
+            raise CollectError(f"{cfg.root} exists but is not a gym-scan-collect dataset (no {SUMMARY_FILE})")
         staged = f" (partly staged in {cfg.staging})" if cfg.staging.exists() else ""
         raise CollectError(f"{cfg.root} is not collected yet{staged}: run the same command without --check")
     _check_args(json.loads(summary_path.read_text())["args"], cfg.fingerprint(DATASET_ARGS), cfg.root)
