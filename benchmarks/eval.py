@@ -41,6 +41,7 @@ from gym_scan.bowls import ENVIRONMENTS
 from gym_scan.collect import parse_env_indices
 from gym_scan.env import ScanEnv
 from lerobot_scan.envs.configs import ScanEnvConfig
+from lerobot_scan.protocol.eval_videos import videos_per_env
 from lerobot_scan.protocol.fewshot_eval import FewShotRun, env_obs_type
 
 
@@ -137,10 +138,11 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
     timers.wrap(DataProcessorPipeline, "__call__", "processors")
     timers.wrap(DemoConditionedPolicy, "select_action", "policy")
     argv = sys.argv
-    sys.argv = ["lerobot-eval", *run.command(shots, out)[1:]]
+    sys.argv = ["lerobot-eval", *run.eval_args(shots, out)]
     start = time.perf_counter()
     try:
-        lerobot_eval.main()
+        with videos_per_env(run.videos_per_env):  # as scan-fewshot-eval runs it
+            lerobot_eval.main()
     finally:
         wall = time.perf_counter() - start
         sys.argv = argv
@@ -186,13 +188,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shots", type=int, default=5)
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--render-size", type=int, default=64)
+    p.add_argument("--videos-per-env", type=int, default=2, help="as scan-fewshot-eval's (lerobot-eval: 10)")
     p.add_argument("--out", type=Path, default=None, help="write the measurements as JSON here")
     args = p.parse_args(argv)
     indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS["novel"])))
     run = FewShotRun(
         policy_path=args.policy_path, task=args.task, demo_root=args.demo_root, env_indices=indices,
         episodes_per_env=args.episodes_per_env, batch_size=args.batch_size, seed=args.seed,
-        render_size=args.render_size,
+        render_size=args.render_size, videos_per_env=args.videos_per_env,
     )  # fmt: skip
     env_cfg = ScanEnvConfig(
         task=args.task, env_indices=indices, obs_type=env_obs_type(args.policy_path),
@@ -210,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         "envs": len(indices),
         "episodes_per_env": args.episodes_per_env,
         "batch_size": args.batch_size,
+        "videos_per_env": args.videos_per_env,
         "python_startup_s": import_s,
         "policy": policy,
         "expert": expert,

@@ -73,10 +73,14 @@ def test_train_then_eval(collected, tmp_path):
 
     # Two lerobot-eval workers over disjoint envs, merged; and the swap control (env 7 is env 0 reversed).
     swap_dir = tmp_path / "swap"
-    run([*fewshot[:3], "--shots", "1", "--env-indices=0,7", "--episodes-per-env=1", "--max-episode-steps=3",
-         "--workers=2", "--swap-demos", f"--output-dir={swap_dir}"], cwd=tmp_path)  # fmt: skip
+    run([*fewshot[:3], "--shots", "1", "--env-indices=0,7", "--episodes-per-env=2", "--max-episode-steps=3",
+         "--workers=2", "--swap-demos", "--videos-per-env=1", f"--output-dir={swap_dir}"],
+        cwd=tmp_path)  # fmt: skip
     swapped = json.loads((swap_dir / "results.json").read_text())
     assert swapped["swapped_demos"] and swapped["shots"]["1"]["n_envs"] == 2
+    videos = [v for e in json.loads((swap_dir / "k1" / "eval_info.json").read_text())["per_task"]
+              for v in e["metrics"]["video_paths"]]  # fmt: skip
+    assert len(videos) == 2 and all(Path(v).exists() for v in videos)  # each env's first trial only
     assert set(swapped["shots"]["1"]["success_by_slot"]) == {"front", "rear"}
     assert (swap_dir / "swapped_demos" / "meta" / "info.json").exists()
 

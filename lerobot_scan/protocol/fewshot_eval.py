@@ -71,15 +71,26 @@ class FewShotRun:
     device: str = "cpu"
     workers: int = 1  # parallel lerobot-eval processes over disjoint environment subsets
     render_size: int = 64  # side of the rollout videos' frames (the image size: reused observations)
+    videos_per_env: int = 2  # rollout videos of the first trials of each env (lerobot-eval alone: 10)
     trained_weights: bool = False  # an EMA checkpoint's trained weights instead of their average (ablation)
     scenes: str = "pair"  # gym_scan.scenes: trial scenes keyed on the bowl pair, or "shared" by all envs
     cube_rgba: list[float] | None = None  # a diagnostic: the cube painted this colour, not the split's
 
     def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
-        """The `lerobot-eval` command line of one K-shot run over ``env_indices`` (default: the run's)."""
+        """The command line of one K-shot run over ``env_indices`` (default: the run's): `lerobot-eval`
+        with its videos per environment set (:mod:`lerobot_scan.protocol.eval_videos`)."""
+        return [
+            sys.executable,
+            "-m",
+            "lerobot_scan.protocol.eval_videos",
+            f"--videos-per-env={self.videos_per_env}",
+            *self.eval_args(shots, output_dir, env_indices),
+        ]
+
+    def eval_args(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
+        """The `lerobot-eval` flags of one K-shot run over ``env_indices`` (default: the run's)."""
         env_indices = self.env_indices if env_indices is None else env_indices
         cmd = [
-            console_script("lerobot-eval"),
             f"--policy.path={self.policy_path}",
             f"--policy.device={self.device}",
             f"--policy.n_demos={shots}",
@@ -236,8 +247,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--render-size",
         type=int,
         default=64,
-        help="side of the rollout videos (10 per env); at the policy's image size (64) the frames are its "
+        help="side of the rollout videos; at the policy's image size (64) the frames are its "
         "front-camera observations, free; another size renders every step of those trials again",
+    )
+    p.add_argument(
+        "--videos-per-env",
+        type=int,
+        default=2,
+        help="rollout videos of each env's first trials (lerobot-eval's own: 10); their frames are most of "
+        "a state-track meta-test's time",
     )
     p.add_argument(
         "--scenes",
@@ -271,6 +289,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     env_indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS[args.split])))
     try:  # before any process starts: one line naming the problem, exit 2
+        if args.videos_per_env < 0:
+            raise ValueError(f"--videos-per-env must be >= 0, not {args.videos_per_env}")
         config = check_checkpoint(args.policy_path)
         demo_envs = env_indices
         if args.swap_demos:  # each environment is conditioned on its reverse's demos
@@ -312,6 +332,7 @@ def main(argv: list[str] | None = None) -> int:
         device=args.device,
         workers=max(1, args.workers),
         render_size=args.render_size,
+        videos_per_env=args.videos_per_env,
         trained_weights=args.trained_weights,
         scenes=args.scenes,
         cube_rgba=args.cube_rgba,
