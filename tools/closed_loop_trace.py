@@ -35,6 +35,7 @@ def main() -> None:
     p.add_argument("--split", default="novel")
     p.add_argument("--env-index", type=int, default=0)
     p.add_argument("--seed", type=int, default=1000, help="the trial seed, as scan-fewshot-eval's --seed + i")
+    p.add_argument("--demo-seed", type=int, default=1000, help="as scan-fewshot-eval's --seed (its demo draw)")
     p.add_argument("--scenes", default="pair", choices=list(SCENE_MODES), help="as in scan-fewshot-eval")
     p.add_argument(
         "--every", type=int, default=3, help="print every n-th step (and every closed-gripper step)"
@@ -49,6 +50,7 @@ def main() -> None:
     config = json.loads((args.policy_path / "config.json").read_text())
     policy = get_policy_class(config["type"]).from_pretrained(args.policy_path)
     policy.config.demo_root, policy.config.demo_repo_id = str(args.demo_root), "local/demos"
+    policy.config.demo_seed = args.demo_seed  # the K demos scan-fewshot-eval conditions the trial on
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.policy_path))
     obs_type = "state" if config.get("obs_type") == "state" else "pixels_agent_pos"
     env_cfg = ScanEnvConfig(task=args.task, split=args.split, obs_type=obs_type)
@@ -75,6 +77,11 @@ def main() -> None:
         if terminated or truncated:
             break
     print(f"success: {info['is_success']}, stages: {info['stages_completed']}")
+    positions = scan.object_positions()
+    offset = 100 * (scan.tcp_pos[:2] - positions["target_bowl"][:2])
+    print(f"end: tcp - target bowl xy {np.round(offset, 1)} cm, tcp z {scan.tcp_pos[2]:.3f}, "
+          f"gripper command {action[3]:.2f}, cube - target bowl xy "
+          f"{np.round(100 * (positions['cube'][:2] - positions['target_bowl'][:2]), 1)} cm")  # fmt: skip
     if shots:
         save_frames(shots, args.frames, scan.task_description)
 
