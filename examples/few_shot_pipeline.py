@@ -189,6 +189,8 @@ def fewshot_eval(
             f"--demo-repo-id=local/scan_{task}_novel_ur5e",
             f"--env-indices={scale.novel_envs}",
             f"--episodes-per-env={scale.episodes_per_env}",
+            f"--batch-size={scale.episodes_per_env}",  # an env's trials step together
+            "--workers=2",  # one lerobot-eval per core, each over half of the envs
             "--render-size=64",
             "--shots",
             *map(str, scale.shots),
