@@ -8,9 +8,10 @@
 # playout (CUBES=split, 4,000 steps) the policy finds the cube by its colour and misses the novel yellow one
 # (70.98 %); recipe v2 (EMA=0.999 EPISODES=20) fits the base envs better and generalises worse
 # (results/image_track/). Every step resumes; a DATA folder collected with other knobs is refused, not reused.
-# Run it whole, or one step:
+# Every method of the paper trains on the same recipe (TYPE=scan|bc|taskemb|tanet|metabc: the same data,
+# steps, knobs and checkpoint choice; meta-BC as DAML, the different-expert variant). Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
-# Knobs: TASK, OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
+# Knobs: TYPE (policy type, scan by default), TASK, OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
 # lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
 # saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default), CUBES
@@ -28,7 +29,10 @@ DATA=${DATA:-data/images}
 CUBES=${CUBES:-random}
 SUFFIX=$([ "$CUBES" = split ] || echo "_${CUBES}_cubes")
 PLAYOUTS=$DATA/${TASK}_base_panda_dart$SUFFIX PLAYOUT_ID=local/scan_${TASK}_base_panda_dart$SUFFIX
-OUT=${OUT:-outputs/images/scan_$TASK}
+TYPE=${TYPE:-scan}
+case "$TYPE" in scan|bc|taskemb|tanet) TYPE_ARGS=() ;; metabc) TYPE_ARGS=(--policy.algorithm=daml) ;;
+  *) echo "TYPE must be scan, bc, taskemb, tanet or metabc, not $TYPE" >&2; exit 2 ;; esac
+OUT=${OUT:-outputs/images/${TYPE}_$TASK}
 STEPS=${STEPS:-6000}
 EPISODES=${EPISODES:-10}
 EMA=${EMA:-0}  # >0: train an EMA of the weights and evaluate it (steadier in the state track; see above)
@@ -65,7 +69,7 @@ train() {
     $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
   else
     # shellcheck disable=SC2086
-    $BIN/lerobot-train --policy.type=scan --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
+    $BIN/lerobot-train --policy.type="$TYPE" "${TYPE_ARGS[@]}" --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
       --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 \
       --policy.ema_decay="$EMA" "${AUG[@]}" $EXTRA \
       --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e \
@@ -99,6 +103,7 @@ test_best() {
   local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
     --env-indices all --workers 2 --batch-size $BATCH --render-size 64"
   $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_ur5e
+  if [ "$TYPE" = bc ]; then return; fi  # BC reads no demos: the swap and K = 1 would repeat its K = 5
   $run_eval --shots 5 --episodes-per-env "$CONTROL_TRIALS" --swap-demos --output-dir $OUT/test_ur5e_swapped
   $run_eval --shots 1 --episodes-per-env "$CONTROL_TRIALS" --output-dir $OUT/test_ur5e_k1
 }

@@ -181,6 +181,15 @@ def test_recipes_stop_before_training_on_data_not_collected(recipe, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_image_recipe_refuses_an_unknown_policy_type(tmp_path):
+    """Every method trains on the image recipe (TYPE=...); a type it does not know stops it in one line."""
+    env = {**os.environ, "TYPE": "acts", "OUT": str(tmp_path / "out")}
+    run = subprocess.run(["bash", str(ROOT / "examples" / "recipe_image_scan.sh"), "train"], env=env,
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert run.returncode == 2 and run.stderr == "TYPE must be scan, bc, taskemb, tanet or metabc, not acts\n"
+    assert not (tmp_path / "out").exists()
+
+
 def test_recipes_stop_before_training_on_data_collected_with_other_knobs(tmp_path):
     """`train` on a DATA folder collected with other knobs (here 1 playout of 1 env, where the recipe's are
     250 of each of 4): gym-scan-collect --check names what differs in one line, exit 2, before lerobot-train
