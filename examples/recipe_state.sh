@@ -5,7 +5,8 @@
 # scan-fewshot-eval reuses finished pieces. Run it whole, or one step:
 #   bash examples/recipe_state.sh [collect|train|select|test|all]
 # Knobs: TASK=pp|ppp, TYPES="scan bc ..." (policy types), STEPS, OUT, DATA; for test: TRIALS (per novel
-# env, paper: 20), SHOTS ("5 1"), EXPERTS ("ur5e panda"), SWAP (1 = run the swapped-demos control), WORKERS;
+# env, paper: 20), SHOTS ("5 1"), EXPERTS ("ur5e panda"), SWAP (1 = run the swapped-demos control), WORKERS,
+# BATCH (trials of an env stepped together);
 # DEMOS=ur5e|panda: the training demos' arm (ur5e: different expert, the default; panda: same expert, then
 # put OUT elsewhere, e.g. OUT=outputs/state_track/pp_same EXPERTS=panda); EMA: decay of the weights' moving
 # average that evaluation runs (0.999; EMA=0 evaluates the trained weights, as the runs before it did).
@@ -23,6 +24,7 @@ SHOTS=${SHOTS:-"5 1"}
 EXPERTS=${EXPERTS-"ur5e panda"}  # EXPERTS="" runs no K-shot test (e.g. only the swap control)
 SWAP=${SWAP:-1}
 WORKERS=${WORKERS:-2}
+BATCH=${BATCH:-10}  # trials of an env stepped together by lerobot-eval (the runs before it: 1)
 EXTRA=${EXTRA:-}  # extra lerobot-train flags, e.g. "--policy.appearance_noise=0"
 EMA=${EMA:-0.999}  # the trained weights swing from checkpoint to checkpoint; their average does far less
 TYPES=${TYPES:-"scan bc taskemb tanet metabc"}
@@ -99,12 +101,12 @@ test_all() {
       # shellcheck disable=SC2086
       $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$expert \
         --shots $SHOTS --env-indices all --episodes-per-env "$TRIALS" --workers "$WORKERS" --render-size 64 \
-        --output-dir "$OUT/test_${type}_$expert$tag"
+        --batch-size "$BATCH" --output-dir "$OUT/test_${type}_$expert$tag"
     done
     if [ "$SWAP" = 1 ]; then
       $BIN/scan-fewshot-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
         --shots 5 --env-indices all --episodes-per-env "$TRIALS" --workers "$WORKERS" --render-size 64 \
-        --swap-demos --output-dir "$OUT/test_${type}_ur5e${tag}_swapped"
+        --batch-size "$BATCH" --swap-demos --output-dir "$OUT/test_${type}_ur5e${tag}_swapped"
     fi
   done
 }
