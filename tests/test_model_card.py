@@ -16,7 +16,7 @@ from lerobot_scan.checksums import verify
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / "checkpoints" / "scan_pp_state"
-RESULTS = ROOT / "results" / "state_track" / "pp" / "test_scan_ur5e" / "results.json"
+RESULTS = ROOT / "results" / "state_track" / "pp" / "ema" / "test_scan_ur5e_step2000" / "results.json"
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +85,7 @@ def test_scan_export_card_carries_the_measured_meta_test(tmp_path, capsys):
     assert "(mean ± std over 56 environments x 20 trials); by target slot: front" in text
     assert ModelCard(text).data.library_name == "lerobot"
     provenance = json.loads((dst / "provenance.json").read_text())  # what results.json records of it
-    assert provenance["policy_type"] == "scan" and provenance["checkpoint_step"] == 3000
+    assert provenance["policy_type"] == "scan" and provenance["checkpoint_step"] == 2000
     sums = (dst / "SHA256SUMS").read_text()  # every tensor file, in sha256sum's format
     assert sorted(line.split()[1] for line in sums.splitlines()) == sorted(
         p.name for p in dst.glob("*.safetensors")
