@@ -103,9 +103,9 @@ def test_scan_table_reads_a_results_folder(tmp_path: Path) -> None:
 
 
 def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> None:
-    """A results.json lands in its cell by its fields wherever it sits; base-env runs and cube-colour
-    diagnostics are no Table-1 cell; of two runs of one cell with as many trials, the pair-keyed one wins;
-    tracks get their own rows."""
+    """A results.json lands in its cell by its fields wherever it sits; base-env runs, cube-colour
+    diagnostics and a K that is no column of Table 1 are no cell (nor an empty row); of two runs of one
+    cell with as many trials, the pair-keyed one wins; tracks get their own rows."""
     from lerobot_scan.protocol.table import SETTINGS, collect_rows
 
     committed = Path(__file__).resolve().parent.parent / "results" / "state_track" / "pp" / "test_scan_ur5e"
@@ -120,6 +120,7 @@ def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> 
     put("elsewhere/c", obs_type="images")
     put("elsewhere/d", demo_robot="panda")  # UR5e-trained, tested with Panda demos
     put("elsewhere/e", demo_robot="panda", train_demo_robot="panda", cube_rgba=[1, 0, 0, 1])  # a diagnostic
+    put("elsewhere/f", obs_type="images", demo_robot="panda", shots={"4": results["shots"]["5"]})  # no column
     rows = {(r["track"], r["setting"], r["method"]): r for r in collect_rows(tmp_path)}
     assert set(rows) == {
         ("state", "differ", "scan"),

@@ -33,6 +33,7 @@ NAMES = {"bc": "BC", "metabc": "meta-BC", "taskemb": "TaskEmb", "tanet": "TANet"
 TRACKS = ("images", "state")  # obs_type: camera images, or the objects' low-dimensional state
 SETTINGS = ("same", "differ", "differ, Panda demos at test")
 TASKS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
+SHOTS = ("1", "5")  # the K of Table 1's columns
 # Table 1 of the paper without fine-tuning (meta-BC adapts by construction): (PP 1, PP 5, PPP 1, PPP 5).
 PAPER: dict[tuple[str, str], tuple[str, str, str, str]] = {
     ("same", "bc"): ("01.70 ± 03.31", "01.70 ± 03.31", "03.30 ± 04.04", "03.30 ± 04.04"),
@@ -82,9 +83,11 @@ def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
         if track not in TRACKS or task is None or where is None:
             continue
         key = (track, where, results["policy_type"])
-        row = rows.setdefault(key, {"track": track, "setting": where, "method": key[2], "cells": {}})
         swapped = "_swapped" if results.get("swapped_demos") else ""
         for shots, summary in results.get("shots", {}).items():
+            if shots not in SHOTS:  # e.g. a K = 4 diagnostic: no column of Table 1, and no empty row
+                continue
+            row = rows.setdefault(key, {"track": track, "setting": where, "method": key[2], "cells": {}})
             cell = {
                 **{k: summary[k] for k in ("success_mean", "success_std", "n_envs", "n_episodes")},
                 "by_slot": summary.get("success_by_slot"),
