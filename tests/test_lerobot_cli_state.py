@@ -105,13 +105,14 @@ def test_kill_9_then_resume_equals_the_uninterrupted_run(collected_state, tmp_pa
     run([*train, f"--output_dir={whole}"], cwd=tmp_path)
     proc = subprocess.Popen([*train, f"--output_dir={broken}"], cwd=tmp_path, env=ENV,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    first = broken / "checkpoints" / "000020" / "training_state" / "training_step.json"
-    while not first.exists() and proc.poll() is None:
+    # `last` is linked once a checkpoint is complete: waiting for 000020's files alone could kill the run
+    # before the link, leaving nothing to resume from (the recipes' resume reads `last`).
+    last = broken / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    while not last.exists() and proc.poll() is None:
         time.sleep(0.05)
     proc.kill()  # SIGKILL: no clean-up of any kind
     proc.wait()
     assert not (broken / "checkpoints" / "000200").exists(), "the run ended before it could be killed"
-    last = broken / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
     run([str(BIN / "lerobot-train"), f"--config_path={last}", "--resume=true"], cwd=tmp_path)
     final = "checkpoints/000200/pretrained_model"
     a, b = load_file(whole / final / "model.safetensors"), load_file(broken / final / "model.safetensors")
