@@ -212,3 +212,17 @@ def test_exported_provenance_names_no_training_machine_folder():
     assert portable_init_from("checkpoints/scan_pp_image") == "checkpoints/scan_pp_image"  # shipped here
     long = "/work/main/outputs/images/scan_pp_cubes/train/checkpoints/004000/pretrained_model"
     assert portable_init_from(long) == "scan_pp_cubes" and portable_init_from(None) is None
+
+
+def test_videos_per_env_flag_is_split_from_lerobot_evals_and_checked(tmp_path: Path, capsys) -> None:
+    """`--videos-per-env=N` is ours: taken off the command line before LeRobot parses it (LeRobot's 10 when
+    absent); a negative count stops scan-fewshot-eval in one line before any process starts."""
+    from lerobot_scan.protocol.eval_videos import split_flag
+    from lerobot_scan.protocol.fewshot_eval import main
+
+    assert split_flag(["--videos-per-env=3", "--eval.n_episodes=5"]) == (3, ["--eval.n_episodes=5"])
+    assert split_flag(["--eval.n_episodes=5"]) == (10, ["--eval.n_episodes=5"])
+    with pytest.raises(SystemExit, match="takes a count >= 0"):
+        split_flag(["--videos-per-env=-1"])
+    args = ["--policy-path", str(tmp_path), "--demo-root", str(tmp_path), "--videos-per-env", "-1"]
+    assert main(args) == 2 and "--videos-per-env must be >= 0, not -1" in capsys.readouterr().err
