@@ -2,10 +2,11 @@
 scripted expert rolling out the same environments, seeds and observations in the same run, with the time
 split of the policy's run.
 
-The policy run is `lerobot-eval` itself (its ``main()`` in this process, with the command line that
-`scan-fewshot-eval` builds), with timers around the parts it is made of: building the envs and the policy
-(start-up), the env step (physics + IK) and its observation (camera renders), the rollout-video frames
-(``env.render``) and their encoding, the processors and the policy's ``select_action``. What is left of the
+The policy run is `lerobot-eval` itself (its ``main()`` in this process, with the command line and the
+videos per environment that `scan-fewshot-eval` builds; ``--videos-per-env 10`` for LeRobot's own), with
+timers around the parts it is made of: building the envs and the policy (start-up), the env step (physics
++ IK) and its observation (camera renders), the rollout-video frames (``env.render``) and their encoding,
+the processors and the policy's ``select_action``. What is left of the
 wall time is the harness (tensor conversion, bookkeeping). The peer is the scripted expert on the very same
 vector envs (``ScanEnvConfig.create_envs``, same batch, same trial seeds, same scene keying), stepped the way
 `lerobot-eval`'s rollout steps them (until every env of the batch is done); it needs no policy, no
