@@ -108,8 +108,10 @@ def format_check(check: dict[str, dict[str, float]]) -> str:
     )
 
 
-def check_dataset(root: str, radius: float = DEFAULT_RADIUS) -> dict[str, dict[str, float]]:
-    """The check on a recorded LeRobotDataset (any collection of this project: all record the env state)."""
+def dataset_arrays(root: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """observation.state, observation.environment_state, action and episode_index of every frame of a
+    recorded LeRobotDataset (any collection of this project: all record the env state), and the env
+    state's names."""
     from lerobot.datasets import LeRobotDataset
 
     from gym_scan.dataset import ACTION_KEY, ENV_STATE_KEY, STATE_KEY
@@ -119,7 +121,12 @@ def check_dataset(root: str, radius: float = DEFAULT_RADIUS) -> dict[str, dict[s
     state, env_state, action, episode = (
         np.asarray(table[k]) for k in (STATE_KEY, ENV_STATE_KEY, ACTION_KEY, "episode_index")
     )
-    names = ds.meta.features[ENV_STATE_KEY]["names"]
+    return state, env_state, action, episode, ds.meta.features[ENV_STATE_KEY]["names"]
+
+
+def check_dataset(root: str, radius: float = DEFAULT_RADIUS) -> dict[str, dict[str, float]]:
+    """The check on a recorded LeRobotDataset (any collection of this project: all record the env state)."""
+    state, env_state, action, episode, names = dataset_arrays(root)
     episodes = [
         (state[episode == e], env_state[episode == e], action[episode == e]) for e in np.unique(episode)
     ]

@@ -35,7 +35,7 @@ def main() -> None:
     p.add_argument("--split", default="novel")
     p.add_argument("--env-index", type=int, default=0)
     p.add_argument("--seed", type=int, default=1000, help="the trial seed, as scan-fewshot-eval's --seed + i")
-    p.add_argument("--demo-seed", type=int, default=1000, help="as scan-fewshot-eval's --seed (its demo draw)")
+    p.add_argument("--demo-seed", type=int, default=1000, help="scan-fewshot-eval's --seed (its demo draw)")
     p.add_argument("--scenes", default="pair", choices=list(SCENE_MODES), help="as in scan-fewshot-eval")
     p.add_argument(
         "--every", type=int, default=3, help="print every n-th step (and every closed-gripper step)"

@@ -46,8 +46,8 @@ def readout_errors(policy, pre, root: Path, episodes: int, batch_size: int) -> d
             pred = readout.linear(torch.cat([emb_p, emb_crp], dim=-1)) * readout.scale + readout.loc
             errors.append((pred - truth)[:, keep].numpy())
             stages.append(batch["stage"].long().numpy().reshape(-1))
-    names = [dims[j] for j in keep]
-    return {"names": names, "error": np.concatenate(errors), "stage": np.concatenate(stages)}
+    kept = [dims[j] for j in keep]
+    return {"names": kept, "error": np.concatenate(errors), "stage": np.concatenate(stages)}
 
 
 def summarise(result: dict[str, np.ndarray]) -> dict[str, dict[str, dict[str, float]]]:

@@ -8,30 +8,23 @@ hovers beside a bowl (`tools/closed_loop_trace.py` prints the same offset at a t
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from gym_scan.dataset import ENV_STATE_KEY
+from gym_scan.labels import dataset_arrays
+from gym_scan.state import SLOTS
 
 NEAR = 0.06  # a release within 6 cm of a bowl's centre is over that bowl
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("root", type=Path, help="a gym-scan-collect dataset folder")
+    p.add_argument("root", help="a gym-scan-collect dataset folder")
     args = p.parse_args()
-    names = json.loads((args.root / "meta" / "info.json").read_text())["features"][ENV_STATE_KEY]["names"]
-    columns = ["observation.state", ENV_STATE_KEY, "action", "episode_index"]
-    df = pd.concat(pd.read_parquet(f, columns=columns) for f in sorted(args.root.glob("data/*/*.parquet")))
-    tcp = np.stack(df["observation.state"].to_numpy())[:, :3]
-    env_state = np.stack(df[ENV_STATE_KEY].to_numpy())
-    gripper = np.stack(df["action"].to_numpy())[:, 3]
-    episode = df["episode_index"].to_numpy()
-    release = np.flatnonzero((gripper[1:] > 0.5) & (gripper[:-1] < 0.5) & (episode[1:] == episode[:-1])) + 1
-    for slot in ("front", "rear"):
+    state, env_state, action, episode, names = dataset_arrays(args.root)
+    tcp, is_open_cmd = state[:, :3], action[:, -1] >= 0.5
+    release = np.flatnonzero(is_open_cmd[1:] & ~is_open_cmd[:-1] & (episode[1:] == episode[:-1])) + 1
+    for slot in SLOTS:
         bowl = env_state[release][:, [names.index(f"{slot}_bowl_x"), names.index(f"{slot}_bowl_y")]]
         offset = tcp[release, :2] - bowl
         over = np.linalg.norm(offset, axis=1) < NEAR
