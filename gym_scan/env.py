@@ -125,9 +125,14 @@ class ScanEnv(gym.Env):
     - Termination: ``info["is_success"]`` (all stages completed and the goals hold: the cube rests in the
       target bowl, and for PPP the cup is below the table top).
     - Truncation: 100 steps (``max_episode_steps`` of the registered ids).
+    - With ``end_on_failure=True``, also termination (unsuccessful) once the cube rests in the distractor
+      bowl or has fallen off the table (``info["failed"]``, ``Task.has_failed``): the meta-test's setting,
+      which saves a failing trial's remaining steps. A policy could still take the cube back out of the
+      distractor, so it is off by default; `scan-fewshot-eval --full-episodes` plays every trial out.
 
     ``info``: ``is_success`` (bool), ``stage`` (= ``stages_completed``: index of the stage in progress),
-    ``stages_completed``, ``num_stages``, ``env_id`` (e.g. ``"novel/03"``), ``task`` (= ``task_description``).
+    ``stages_completed``, ``num_stages``, ``env_id`` (e.g. ``"novel/03"``), ``task`` (= ``task_description``),
+    ``failed`` (bool: a failure state of the task holds, whether or not it ends the episode).
 
     ## Arguments
 
@@ -143,6 +148,7 @@ class ScanEnv(gym.Env):
     | `render_obs`  | bool        | `True`      | `False` skips the image observations (zeros) |
     | `obs_type`    | str         | `"pixels_agent_pos"` | `"pixels_agent_pos"`, `"state"` or `"all"` |
     | `cube_rgba`   | 4 floats    | `None`      | cube colour override; `None`: the split's (see below) |
+    | `end_on_failure` | bool     | `False`     | terminate once the task has failed (see Episode End) |
 
     The cube is red in base environments and yellow in novel ones (the paper recolours it). ``cube_rgba``
     paints it another colour, to measure how much a policy rests on the cube's look; the task description
@@ -169,6 +175,7 @@ class ScanEnv(gym.Env):
         render_obs: bool = True,
         obs_type: str = "pixels_agent_pos",
         cube_rgba: Sequence[float] | None = None,
+        end_on_failure: bool = False,
     ) -> None:
         self.task: Task = get_task(task)
         if split not in SPLITS:
@@ -193,6 +200,7 @@ class ScanEnv(gym.Env):
         self.render_mode = render_mode
         self.render_size = render_size
         self.render_obs = render_obs
+        self.end_on_failure = end_on_failure
 
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
         s = image_size
@@ -336,7 +344,9 @@ class ScanEnv(gym.Env):
         self._completed = self.task.advance(self._view, self._completed)
         success = self.task.is_success(self._view, self._completed)
         reward = float(self._completed - completed_before)
-        return self._observation(), reward, success, False, self._info(success)
+        info = self._info(success)
+        terminated = success or (self.end_on_failure and info["failed"])
+        return self._observation(), reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -425,4 +435,5 @@ class ScanEnv(gym.Env):
             "num_stages": self.task.num_stages,
             "env_id": self.environment.env_id,
             "task": self.task_description,
+            "failed": not success and self.task.has_failed(self._view),
         }

@@ -3,7 +3,8 @@
 A stage is completed when its predicate holds *and* all earlier stages are completed, so ``stage`` (= number
 of completed stages) only moves forward; it is the stage label of a frame. Success is judged on the physical
 state at the current step: every stage completed and the goal predicates still true (the cube rests in the
-target bowl, and for PPP the cup is below the table top).
+target bowl, and for PPP the cup is below the table top). A task's failures are the states from which its
+policies never reach success: the cube at rest in the distractor bowl, or fallen off the table.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from gym_scan.scene import CUBE_SIZE, SceneHandles
 LIFT_HEIGHT = 0.03  # cube bottom this far above the table counts as picked
 REST_SPEED = 0.05  # m/s; a cube slower than this (and released) is resting
 CUP_OFF_Z = -0.03  # cup centre below this (the table top is z = 0) means it fell off
+CUBE_OFF_Z = -0.03  # likewise for the cube's centre
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,16 @@ def cube_in_target(view: SceneView) -> bool:
     return view.in_bowl(view.handles.target_body, view.environment.target)
 
 
+def cube_in_distractor(view: SceneView) -> bool:
+    """The cube rests in the distractor bowl: the task's wrong choice, made."""
+    return view.in_bowl(view.handles.distractor_body, view.environment.distractor)
+
+
+def cube_off_table(view: SceneView) -> bool:
+    """The cube's centre is below the table top: it fell off, out of the arm's reach."""
+    return bool(view.cube_pos[2] < CUBE_OFF_Z)
+
+
 def cup_off_table(view: SceneView) -> bool:
     """The cup's centre is below the table top: it has been pushed off."""
     return bool(view.data.xpos[view.handles.cup_body][2] < CUP_OFF_Z)
@@ -79,6 +91,7 @@ class Task:
         name: short name (``"pp"``, ``"ppp"``).
         stages: ordered stages.
         goals: predicates that must all hold at the current step for success.
+        failures: predicates of which any one means success is out of reach (see :meth:`has_failed`).
         with_cup: whether the scene has the cup.
         describe: environment -> the task sentence (``env.task_description``).
     """
@@ -88,6 +101,7 @@ class Task:
     goals: tuple[Callable[[SceneView], bool], ...]
     with_cup: bool
     describe: Callable[[Environment], str]
+    failures: tuple[Callable[[SceneView], bool], ...] = ()
 
     @property
     def num_stages(self) -> int:
@@ -101,6 +115,12 @@ class Task:
 
     def is_success(self, view: SceneView, completed: int) -> bool:
         return completed == self.num_stages and all(goal(view) for goal in self.goals)
+
+    def has_failed(self, view: SceneView) -> bool:
+        """Success is out of reach, practically: the cube could still be taken back out of the distractor
+        bowl (the scripted expert would re-grasp it), so a meta-test that ends trials here
+        (``ScanEnv(end_on_failure=True)``) is checked against full-length trials."""
+        return any(failure(view) for failure in self.failures)
 
 
 def _describe_pp(env: Environment) -> str:
@@ -122,11 +142,10 @@ PICK = Stage("pick", cube_picked)
 PLACE = Stage("place", cube_in_target)
 PUSH = Stage("push", cup_off_table)
 
+FAILURES = (cube_in_distractor, cube_off_table)
 TASKS: dict[str, Task] = {
-    "pp": Task("pp", (PICK, PLACE), (cube_in_target,), with_cup=False, describe=_describe_pp),
-    "ppp": Task(
-        "ppp", (PICK, PLACE, PUSH), (cube_in_target, cup_off_table), with_cup=True, describe=_describe_ppp
-    ),
+    "pp": Task("pp", (PICK, PLACE), (cube_in_target,), False, _describe_pp, FAILURES),
+    "ppp": Task("ppp", (PICK, PLACE, PUSH), (cube_in_target, cup_off_table), True, _describe_ppp, FAILURES),
 }
 
 

@@ -67,7 +67,7 @@ def test_spaces_and_observation() -> None:
     np.testing.assert_array_equal(env.action_space.low, ACTION_LOW)
     np.testing.assert_array_equal(env.action_space.high, ACTION_HIGH)
     assert obs["pixels"]["front"].std() > 10 and obs["pixels"]["crop"].std() > 5
-    assert set(info) == {"is_success", "stage", "stages_completed", "num_stages", "env_id", "task"}
+    assert set(info) == {"is_success", "stage", "stages_completed", "num_stages", "env_id", "task", "failed"}
     assert ScanEnv.metadata["render_fps"] == 10
 
 
@@ -229,3 +229,58 @@ def test_docstring_documents_every_observation_key_and_argument() -> None:
     for name in inspect.signature(ScanEnv.__init__).parameters:
         if name != "self":
             assert f"| `{name}`" in doc, name
+
+
+def _play(env: gym.Env, actions: list[np.ndarray], seed: int) -> tuple[int, dict, bool]:
+    """Replay ``actions`` from ``reset(seed)`` until the episode ends: (steps, last info, terminated)."""
+    env.reset(seed=seed)
+    for step, action in enumerate(actions, start=1):
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return step, info, terminated
+    return len(actions), info, False
+
+
+@pytest.mark.parametrize("task", ["pp", "ppp"])
+def test_end_on_failure_ends_a_trial_whose_cube_rests_in_the_distractor(task: str) -> None:
+    """The expert of the reverse environment (same scene, other target) puts the cube in this environment's
+    distractor: with ``end_on_failure`` the trial ends there, failed; played out to the time limit it never
+    succeeds (the same outcome, fewer steps)."""
+    from gym_scan.bowls import reverse_environment
+    from gym_scan.expert import ScriptedExpert
+
+    env_id = {"pp": "ScanPickPlace-v0", "ppp": "ScanPickPlacePush-v0"}[task]
+    index, seed = 3, 11
+    reverse = reverse_environment(ENVIRONMENTS["novel"][index]).index
+    teacher = gym.make(env_id, split="novel", env_index=reverse, obs_type="state")
+    teacher.reset(seed=seed)
+    expert, actions = ScriptedExpert(teacher), []
+    for _ in range(100):
+        actions.append(expert.act())
+        if teacher.step(actions[-1])[2]:
+            break
+    assert teacher.unwrapped.task.is_success(teacher.unwrapped._view, teacher.unwrapped._completed)
+    actions += [actions[-1]] * (100 - len(actions))  # hold the last command to the time limit
+
+    kwargs = dict(split="novel", env_index=index, obs_type="state")
+    early = gym.make(env_id, end_on_failure=True, **kwargs)
+    steps, info, terminated = _play(early, actions, seed)
+    assert terminated and info["failed"] and not info["is_success"] and steps < 100
+    assert info["stages_completed"] == 1  # picked, never placed in the target
+
+    full = gym.make(env_id, **kwargs)  # the default: played to the time limit
+    steps_full, info_full, terminated_full = _play(full, actions, seed)
+    assert steps_full == 100 and not terminated_full
+    assert info_full["failed"] and not info_full["is_success"]
+
+
+def test_a_cube_below_the_table_top_has_failed() -> None:
+    env = ScanEnv(task="pp", obs_type="state", end_on_failure=True)
+    env.reset(seed=0)
+    assert not env.task.has_failed(env._view)
+    adr = env.model.jnt_qposadr[env.model.body_jntadr[env.handles.cube_body]]
+    env.data.qpos[adr : adr + 3] = [0.5, 0.6, -0.2]  # beside the table, below its top
+    mujoco.mj_forward(env.model, env.data)
+    assert env.task.has_failed(env._view)
+    _, _, terminated, _, info = env.step(np.array([0.36, 0.0, 0.3, 1.0], dtype=np.float32))
+    assert terminated and info["failed"] and not info["is_success"]

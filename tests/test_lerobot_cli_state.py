@@ -119,3 +119,23 @@ def test_kill_9_then_resume_equals_the_uninterrupted_run(collected_state, tmp_pa
     assert a.keys() == b.keys() and any(k.startswith("ema.") for k in a)
     assert all(torch.equal(a[k], b[k]) for k in a), [k for k in a if not torch.equal(a[k], b[k])][:5]
     assert json.loads((broken / final / "demo_draws.json").read_text()) == {"steps": 200}
+
+
+def test_ending_failed_trials_early_keeps_every_trial_outcome(collected_state, tmp_path):
+    """The shipped state SCAN conditioned on the reverse environments' demos puts the cube in the
+    distractor: `scan-fewshot-eval` ends those trials there (its default), with the same outcome trial by
+    trial (success and stages reached) as playing them to the time limit (`--full-episodes`)."""
+    shipped = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
+    outcomes = {}
+    for full in (False, True):
+        out_dir = tmp_path / f"full{int(full)}"
+        run([str(BIN / "scan-fewshot-eval"), f"--policy-path={shipped}", f"--demo-root={collected_state}",
+             "--shots", "2", "--env-indices=0,7", "--episodes-per-env=3", "--batch-size=3",
+             "--videos-per-env=0", "--swap-demos", *(["--full-episodes"] if full else []),
+             f"--output-dir={out_dir}"], cwd=tmp_path)  # fmt: skip
+        assert json.loads((out_dir / "results.json").read_text())["end_on_failure"] is not full
+        info = json.loads((out_dir / "k2" / "eval_info.json").read_text())
+        outcomes[full] = [(t["metrics"]["successes"], t["metrics"]["sum_rewards"]) for t in info["per_task"]]
+    assert outcomes[False] == outcomes[True]
+    assert not any(s for successes, _ in outcomes[True] for s in successes)  # the swap control fails...
+    assert any(r >= 1 for _, rewards in outcomes[True] for r in rewards), outcomes  # ...though it picks

@@ -76,6 +76,8 @@ class ScanEnvConfig(EnvConfig):
             trial i starts from the same scene in every environment (results before the pair keying).
         cube_rgba: paint the cube this colour (R, G, B, A in [0, 1]) instead of the split's: a diagnostic
             of how much a policy rests on the cube's look (`scan-fewshot-eval --cube-rgba`), not a meta-test.
+        end_on_failure: end a trial, unsuccessful, once the cube rests in the distractor bowl or fell off the
+            table (``ScanEnv(end_on_failure=True)``); `scan-fewshot-eval` sets it unless ``--full-episodes``.
     """
 
     task: str = "ScanPickPlace-v0"
@@ -89,6 +91,7 @@ class ScanEnvConfig(EnvConfig):
     fps: int = 10
     scenes: str = "pair"
     cube_rgba: list[float] | None = None
+    end_on_failure: bool = False
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -143,6 +146,7 @@ class ScanEnvConfig(EnvConfig):
             "render_mode": "rgb_array",
             "render_size": self.render_size,
             "max_episode_steps": self.max_episode_steps,
+            "end_on_failure": self.end_on_failure,
         } | ({"cube_rgba": self.cube_rgba} if self.cube_rgba is not None else {})
 
     def create_envs(

@@ -75,6 +75,7 @@ class FewShotRun:
     trained_weights: bool = False  # an EMA checkpoint's trained weights instead of their average (ablation)
     scenes: str = "pair"  # gym_scan.scenes: trial scenes keyed on the bowl pair, or "shared" by all envs
     cube_rgba: list[float] | None = None  # a diagnostic: the cube painted this colour, not the split's
+    end_on_failure: bool = True  # end a trial once it has failed (gym_scan Task.has_failed), not at 100 steps
 
     def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The command line of one K-shot run over ``env_indices`` (default: the run's): `lerobot-eval`
@@ -103,6 +104,7 @@ class FewShotRun:
             f"--env.obs_type={env_obs_type(self.policy_path)}",
             f"--env.render_size={self.render_size}",
             f"--env.scenes={self.scenes}",
+            f"--env.end_on_failure={str(self.end_on_failure).lower()}",
             f"--eval.n_episodes={self.episodes_per_env}",
             f"--eval.batch_size={self.batch_size}",
             "--eval.use_async_envs=false",
@@ -273,6 +275,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="a diagnostic, not a meta-test: the cube painted this colour instead of the split's (e.g. the "
         "base split's red, 0.85 0.1 0.1 1, on novel envs); scan-table leaves such runs out",
     )
+    p.add_argument(
+        "--full-episodes",
+        action="store_true",
+        help="play every trial to its time limit; by default a trial ends, failed, once the cube rests in "
+        "the distractor bowl or fell off the table (the same outcomes, fewer steps: docs/design.md)",
+    )
     p.add_argument("--output-dir", type=Path, default=Path("outputs/fewshot_eval"))
     return p
 
@@ -315,6 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         "trained_weights": args.trained_weights,
         "scenes": args.scenes,
         "cube_rgba": args.cube_rgba,
+        "end_on_failure": not args.full_episodes,
         **provenance,
         "shots": {},
     }
@@ -336,6 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         trained_weights=args.trained_weights,
         scenes=args.scenes,
         cube_rgba=args.cube_rgba,
+        end_on_failure=not args.full_episodes,
     )
     for shots in args.shots:
         try:
