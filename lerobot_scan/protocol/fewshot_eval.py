@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -159,10 +160,15 @@ class FewShotRun:
                 (self.command(shots, partial / f"part{i}", c), partial / f"part{i}")
                 for i, c in enumerate(chunks)
             ]
+        env = None
+        if len(cmds) > 1 and "OMP_NUM_THREADS" not in os.environ:
+            # Workers share the cores: torch's default of a thread per core each makes them thrash (two
+            # image workers on 2 cores: ~1 s per step instead of ~0.1 s).
+            env = {**os.environ, "OMP_NUM_THREADS": str(max(1, (os.cpu_count() or 1) // len(cmds)))}
         procs = []
         for cmd, _ in cmds:
             print("[scan-fewshot-eval] " + " ".join(cmd), flush=True)
-            procs.append(subprocess.Popen(cmd))
+            procs.append(subprocess.Popen(cmd, env=env))
         codes = [proc.wait() for proc in procs]
         failed = next((i for i, code in enumerate(codes) if code != 0), None)
         if failed is not None:  # (not max(codes): a worker killed by a signal has a negative code)
