@@ -68,7 +68,8 @@ NOVEL_BALANCED = "3,7,18,22,33,37,48,52"
 # every environment's reverse among the collected demos.
 NOVEL_REVERSE_PAIRS = "0,7,16,23,32,39,48,55"
 SCALES = {
-    "tiny": Scale("0-3", 6, "0-1", 5, 60, 8, 10, 2, (5,)),
+    # Proves every stage of the image track runs (2 base environments, 30 steps), far too small to learn.
+    "tiny": Scale("0-1", 6, "0-1", 5, 30, 8, 10, 2, (5,)),
     # The first real run of the README (about 15-45 min of training per policy on 2 CPU cores).
     "cpu": Scale(BASE_EVERY_THIRD, 6, NOVEL_BALANCED, 5, 500, 16, 10, 5, (5,)),
 }
