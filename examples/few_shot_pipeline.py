@@ -85,6 +85,7 @@ SHIPPED_STATE_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints
 # Image BC that grasps (results/perception/, rung (a)), on the 4 base environments it was trained on.
 SHIPPED_IMAGE_BC = SHIPPED_STATE_CHECKPOINT.parent / "bc_pp_image"
 SHIPPED_IMAGE_SCAN = SHIPPED_STATE_CHECKPOINT.parent / "scan_pp_image"
+SHIPPED_IMAGE_SCAN_PPP = SHIPPED_STATE_CHECKPOINT.parent / "scan_ppp_image"
 IMAGE_BC_ENVS = "0,21,46,63"
 # Baselines' own settings in the different-expert setting of the pipeline (UR5e demos, Panda agent).
 # TaskEmb keeps its own max_demo_frames default (2: it only reads first and last frames).
@@ -245,6 +246,18 @@ def shipped_image_bc(out: Path, any_dataset: Path) -> list[str]:
     ]
 
 
+def shipped_image_scan_ppp(out: Path, scale: Scale) -> list[str]:
+    """`checkpoints/scan_ppp_image` (pick & place & push from the cameras alone) on the image track's novel
+    environments, with K = 5 fresh UR5e image demos of PPP."""
+    demos = collect(out, "ppp", "novel", "ur5e", scale.novel_envs, scale.novel_demos, 100, "--obs-type=all")
+    eval_dir = fewshot_eval(out, "shipped_scan_ppp_image", SHIPPED_IMAGE_SCAN_PPP, "ppp", demos, scale)
+    summary = json.loads((eval_dir / "results.json").read_text())["shots"]["5"]
+    return [
+        f"  {'shipped_scan_ppp_image':28s} K=5: success {format_mean_std(summary)} over "
+        f"{summary['n_envs']} novel environments ({eval_dir / 'results.json'})"
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--track", choices=["both", "state", "images"], default="both")
@@ -271,6 +284,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
         if args.task == "pp":
             lines += shipped_image_bc(out / "images", out / "images" / "data" / "pp_base_panda")
+            if (SHIPPED_IMAGE_SCAN_PPP / "config.json").exists():
+                lines += shipped_image_scan_ppp(out / "images", SCALES[args.scale])
     # One page of it all (tables, per-environment bars, rollouts beside their demos, the swap control).
     page = out / "report.html"
     run([console_script("scan-report"), str(out), f"--out={page}"], out / "logs" / "report.log")
