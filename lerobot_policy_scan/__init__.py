@@ -1,6 +1,8 @@
 """Import shim so LeRobot's plugin discovery (distribution names starting with ``lerobot_policy_``) finds
-the SCAN policies and the ``scan`` env config; the code lives in :mod:`lerobot_scan`."""
+the SCAN policies and the ``scan`` env config; the code lives in :mod:`lerobot_scan`. Inside
+``lerobot-train`` it also lets a policy ask for batches of one task (:mod:`lerobot_scan.task_batches`)."""
 
-from lerobot_scan import register
+from lerobot_scan import register, task_batches
 
 register()
+task_batches.install()

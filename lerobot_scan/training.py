@@ -16,6 +16,8 @@ from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.policies.pretrained import PreTrainedPolicy
 
+from lerobot_scan.task_batches import TaskBatchSampler
+
 
 @dataclass
 class TrainingSetup:
@@ -50,12 +52,16 @@ def make_training_setup(
     )
     policy = make_policy(cfg, ds_meta=dataset.meta)
     preprocessor, postprocessor = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
+    order: dict[str, Any] = dict(shuffle=True, generator=torch.Generator().manual_seed(seed))
+    if getattr(cfg, "windows_per_task", 0) > 0:  # the policy asked for one task per batch (lerobot-train)
+        episodes = dataset.meta.episodes
+        order = dict(sampler=TaskBatchSampler(episodes["dataset_from_index"], episodes["dataset_to_index"],
+                                              shuffle=True, seed=seed))  # fmt: skip
     loader = torch.utils.data.DataLoader(
         dataset,
         batch_size=batch_size,
-        shuffle=True,
-        generator=torch.Generator().manual_seed(seed),
         num_workers=num_workers,
         persistent_workers=num_workers > 0,
+        **order,
     )
     return TrainingSetup(policy, preprocessor, postprocessor, dataset, loader)

@@ -90,6 +90,9 @@ class DemoConditionedConfig(PreTrainedConfig):
         train_window: W, playout states per training sample (1 = single states). See docs/design.md.
         random_shift: DrQ random shift (Kostrikov et al. 2020) of the playout frames in training, in pixels
             (0 = off): replicate-pad and crop back at a random offset, per frame.
+        windows_per_task: G > 0: ``lerobot-train`` batches G consecutive windows of one task (set it to the
+            ``--batch_size``: a batch of one task, as the paper's Algorithm 1), so one draw of K demos serves
+            the whole batch (:mod:`lerobot_scan.task_batches`); 0 = LeRobot's order, tasks mixed.
         rgb_key: RGB image feature of playouts and demos.
         depth_key: depth image feature, or None.
         crop_key: end-effector crop image feature (playout only).
@@ -152,6 +155,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     # Training samples.
     train_window: int = 16
     random_shift: int = 0
+    windows_per_task: int = 0
 
     # Inputs.
     rgb_key: str = "observation.images.front"
@@ -193,6 +197,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`demo_stride` must be at least 1 (or None). Got {self.demo_stride}.")
         if self.train_window < 1:
             raise ValueError(f"`train_window` must be at least 1. Got {self.train_window}.")
+        if self.windows_per_task < 0:
+            raise ValueError(f"`windows_per_task` must be >= 0 (0 = off). Got {self.windows_per_task}.")
         if self.gripper_change_weight < 0:
             raise ValueError(f"`gripper_change_weight` must be >= 0. Got {self.gripper_change_weight}.")
         if self.appearance not in ("keep", "drop"):

@@ -23,7 +23,7 @@ from lerobot.utils.device_utils import resolve_safetensors_device
 from safetensors.torch import load_file
 from torch import Tensor, nn
 
-from lerobot_scan import checksums
+from lerobot_scan import checksums, task_batches
 
 from . import card
 from .actor import ActorNet, HeadOutput, actor_losses
@@ -159,6 +159,9 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         self.demo_module = self.make_demo_module()
         task_dim = self.demo_module.task_dim if self.demo_module is not None else 0
         self._uses_demos = task_dim > 0
+        if dataset_meta is not None and config.windows_per_task > 0 and self._uses_demos:
+            # lerobot-train builds its sampler after the policy: batches of one task each (Algorithm 1)
+            task_batches.request(config.windows_per_task, [t[0] for t in dataset_meta.episodes["tasks"]])
         self.actor = ActorNet(
             config.embed_dim,
             state_dim,
@@ -262,6 +265,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             cfg.lambda_g,
             s.gripper_weight,
         )
+        if self._uses_demos:  # demo draws (and encodings) this step: 1 with `windows_per_task` batches
+            terms["tasks"] = float(len(set(batch["task"])))
         return self._with_aux_loss(loss, terms, s, batch), terms
 
     @torch.no_grad()
