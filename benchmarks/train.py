@@ -7,7 +7,8 @@ asking the loader for a batch to the end of the optimiser step, so a data path t
 Each policy sees ``--states`` playout states per step: windows of ``train_window`` states for the
 demo-conditioned types (batch = states / W), single states for ACT and for ``scan_w1`` (SCAN without
 windows, the training path before them). Policies run one after the other (DataLoader workers would
-otherwise share the cores); medians over ``--repeats`` steps. Targets: SCAN >= 0.5x BC and >= 10x scan_w1.
+otherwise share the cores); medians over ``--repeats`` steps. Targets: SCAN >= 0.5x BC and >= 10x scan_w1;
+``scan_task`` (SCAN on batches of one task, ``--policy.windows_per_task``) >= 0.8x BC.
 
 The default dataset is synthetic with 37 tasks (the number of distinct environments that made SCAN's
 demo encoding dominate), 6 episodes each, ~40 frames, 64 px; ``--root`` times a real dataset instead.
@@ -47,12 +48,14 @@ from lerobot_scan.training import make_training_setup
 
 def policy_configs(
     window: int,
+    batch: int,
     demo_root: str | None,
     demo_repo_id: str | None,
     demo_frames: int | None = None,
     obs_type: str = "images",
 ) -> dict[str, PreTrainedConfig]:
-    """SCAN, the baselines (cpu preset, K = 5, windows of ``window``), SCAN without windows, and ACT.
+    """SCAN, the baselines (cpu preset, K = 5, ``batch`` windows of ``window``), SCAN without windows, SCAN on
+    batches of one task, and ACT.
     ``demo_frames`` overrides the preset's demo length (TaskEmb keeps its first and last frame)."""
     common = dict(device="cpu", push_to_hub=False, preset="cpu", n_demos=5, train_window=window,
                   demo_root=demo_root, demo_repo_id=demo_repo_id, obs_type=obs_type)  # fmt: skip
@@ -66,6 +69,8 @@ def policy_configs(
         "bc": BCConfig(**common),
         "metabc_daml": MetaBCConfig(**common, algorithm="daml"),
         "scan_w1": ScanConfig(**{**common, "train_window": 1}),
+        # Batches of one task (Algorithm 1): one draw of K demos per step (lerobot_scan.task_batches).
+        "scan_task": ScanConfig(**common, windows_per_task=batch),
         "act": ACTConfig(device="cpu", push_to_hub=False, pretrained_backbone_weights=None),
     }
 
@@ -126,7 +131,12 @@ def main() -> None:
             root = Path(tmp) / "synthetic"
             make_synthetic_dataset(root, n_tasks=37, episodes_per_task=6, episode_length=38, image_size=64)
         configs = policy_configs(
-            args.window, args.demo_root, args.demo_repo_id, args.demo_frames, args.obs_type
+            args.window,
+            max(1, args.states // args.window),
+            args.demo_root,
+            args.demo_repo_id,
+            args.demo_frames,
+            args.obs_type,
         )
         results = {}
         for name, cfg in configs.items():
@@ -150,6 +160,8 @@ def main() -> None:
         scan = results["scan"][2]
         print(f"SCAN/BC {scan / bc:.2f} (target >= 0.5); SCAN windows / SCAN single states "
               f"{scan / results['scan_w1'][2]:.1f}x (target >= 10)")  # fmt: skip
+    if {"scan_task", "bc"} <= results.keys():
+        print(f"SCAN on batches of one task / BC {results['scan_task'][2] / bc:.2f} (target >= 0.8)")
 
 
 if __name__ == "__main__":
