@@ -16,7 +16,9 @@
 # lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
 # saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default), CUBES
 # (random, the default: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into
-# its own playout folder; split: the split's colour; the demos keep the split's colours either way).
+# its own playout folder; split: the split's colour; the demos keep the split's colours either way),
+# TASK_BATCHES (1: every batch of 8 windows from one task, one draw of demos per step, paper Algorithm 1;
+# 3.7x SCAN's training speed, results/benchmarks/train_task_batches.txt; 0 = LeRobot's mixed order, the default).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
@@ -41,10 +43,12 @@ CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
 EXTRA=${EXTRA:-}
 HUE=${HUE:-0}
+TASK_BATCHES=${TASK_BATCHES:-0}
 AUG=()
+if [ "$TASK_BATCHES" = 1 ]; then AUG+=(--policy.windows_per_task=8); fi  # = --batch_size below
 if [ "$HUE" != 0 ]; then
   # Hue and saturation only: both leave the grey depth image as it is (brightness and contrast would not).
-  AUG=(--dataset.image_transforms.enable=true --dataset.image_transforms.max_num_transforms=2
+  AUG+=(--dataset.image_transforms.enable=true --dataset.image_transforms.max_num_transforms=2
        "--dataset.image_transforms.tfs={\"hue\": {\"type\": \"ColorJitter\", \"kwargs\": {\"hue\": [-$HUE, $HUE]}}, \"saturation\": {\"type\": \"ColorJitter\", \"kwargs\": {\"saturation\": [0.5, 1.5]}}}")
 fi
 NOVEL_VAL=3,7,18,22,33,37,48,52  # one novel env per target bowl, 4 front + 4 rear targets
