@@ -143,14 +143,12 @@ def test_ending_failed_trials_early_keeps_every_trial_outcome(collected_state, t
 
 def test_lerobot_train_batches_one_task_when_asked(collected_state, tmp_path):
     """`--policy.windows_per_task` = `--batch_size`: every batch lerobot-train hands the policy holds one
-    task (the policy logs how many), where LeRobot's own order mixes the dataset's two."""
-    logged = {}
-    for per_task in (0, 2):
-        out = run([str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
-                   f"--dataset.root={collected_state}", "--policy.type=scan", "--policy.obs_type=state",
-                   "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2",
-                   f"--policy.windows_per_task={per_task}", "--steps=12", "--log_freq=12", "--save_freq=12",
-                   "--batch_size=2", "--num_workers=0", f"--output_dir={tmp_path / str(per_task)}"],
-                  cwd=tmp_path)  # fmt: skip
-        logged[per_task] = float(out.split(" tasks:")[1].split()[0])  # mean over the 12 steps
-    assert logged[2] == 1.0 and logged[0] > 1.0, logged
+    task (the policy logs how many: the mean over the 12 steps). The same run in LeRobot's own order mixes
+    the dataset's two tasks (it logs 1.5; the sampler's unit tests check that order)."""
+    out = run([str(BIN / "lerobot-train"), "--dataset.repo_id=local/state",
+               f"--dataset.root={collected_state}", "--policy.type=scan", "--policy.obs_type=state",
+               "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.n_demos=2",
+               "--policy.windows_per_task=2", "--steps=12", "--log_freq=12", "--save_freq=12",
+               "--batch_size=2", "--num_workers=0",
+               f"--output_dir={tmp_path / 'train'}"], cwd=tmp_path)  # fmt: skip
+    assert float(out.split(" tasks:")[1].split()[0]) == 1.0

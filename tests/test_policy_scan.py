@@ -56,8 +56,10 @@ def test_training_steps_on_a_foreign_dataset(setup, dataset_root):
         optim.zero_grad()
         loss.backward()
         optim.step()
-        assert math.isfinite(loss.item()) and set(info) == {"l_pos_act", "l_pos_inv", "l_g_act", "l_g_inv"}
+        assert math.isfinite(loss.item())
+        assert set(info) == {"l_pos_act", "l_pos_inv", "l_g_act", "l_g_inv", "tasks"}  # tasks: demo draws
         assert all(isinstance(v, float) for v in info.values())
+        assert info["tasks"] == len(set(batch["task"]))
 
 
 def test_overfits_one_batch(dataset_root):
