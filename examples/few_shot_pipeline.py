@@ -222,13 +222,18 @@ def pipeline(out: Path, policy: str, task: str, scale: Scale, shipped: Path | No
             controls["_trained_weights"] = ("--trained-weights",)  # the same run without its EMA
         for suffix, flags in controls.items():
             eval_dir = fewshot_eval(out, name + suffix, path, task, novel_demos, scale, *flags)
-            results = json.loads((eval_dir / "results.json").read_text())
-            for shots, summary in results["shots"].items():
-                lines.append(
-                    f"  {name + suffix:28s} K={shots}: success {format_mean_std(summary)} over "
-                    f"{summary['n_envs']} novel environments ({eval_dir / 'results.json'})"
-                )
+            lines += result_lines(name + suffix, eval_dir)
     return lines
+
+
+def result_lines(name: str, eval_dir: Path) -> list[str]:
+    """One line per K of a `scan-fewshot-eval` output folder, for the job's closing summary."""
+    results = json.loads((eval_dir / "results.json").read_text())
+    return [
+        f"  {name:28s} K={shots}: success {format_mean_std(summary)} over "
+        f"{summary['n_envs']} novel environments ({eval_dir / 'results.json'})"
+        for shots, summary in results["shots"].items()
+    ]
 
 
 def shipped_image_bc(out: Path, any_dataset: Path) -> list[str]:
@@ -251,11 +256,7 @@ def shipped_image_scan_ppp(out: Path, scale: Scale) -> list[str]:
     environments, with K = 5 fresh UR5e image demos of PPP."""
     demos = collect(out, "ppp", "novel", "ur5e", scale.novel_envs, scale.novel_demos, 100, "--obs-type=all")
     eval_dir = fewshot_eval(out, "shipped_scan_ppp_image", SHIPPED_IMAGE_SCAN_PPP, "ppp", demos, scale)
-    summary = json.loads((eval_dir / "results.json").read_text())["shots"]["5"]
-    return [
-        f"  {'shipped_scan_ppp_image':28s} K=5: success {format_mean_std(summary)} over "
-        f"{summary['n_envs']} novel environments ({eval_dir / 'results.json'})"
-    ]
+    return result_lines("shipped_scan_ppp_image", eval_dir)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -142,7 +142,7 @@ PICK = Stage("pick", cube_picked)
 PLACE = Stage("place", cube_in_target)
 PUSH = Stage("push", cup_off_table)
 
-FAILURES = (cube_in_distractor, cube_off_table)
+FAILURES = (cube_off_table, cube_in_distractor)  # the cheap test first
 TASKS: dict[str, Task] = {
     "pp": Task("pp", (PICK, PLACE), (cube_in_target,), False, _describe_pp, FAILURES),
     "ppp": Task("ppp", (PICK, PLACE, PUSH), (cube_in_target, cup_off_table), True, _describe_ppp, FAILURES),
