@@ -113,6 +113,7 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
         "trials": len(successes),
         "success": float(np.mean(successes)),
         "batch_steps": steps,
+        "env_steps": timers.calls["env_step"],  # sub-env steps simulated (a frozen sub-env's are not)
         "startup_s": made - start,
         "rollout_s": end - made,
         "split_s": {
@@ -167,6 +168,7 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
         "wall_s": wall,
         "split_s": split,
         "policy_calls": timers.calls["policy"],
+        "env_steps": timers.calls["env_step"],
     }
 
 
@@ -220,6 +222,10 @@ def main(argv: list[str] | None = None) -> int:
         "expert": expert,
         "s_per_trial": per_trial,
         "ratio_policy_to_expert": per_trial["policy"] / per_trial["expert"],
+        # The ratio's two factors: how many more steps the policy's trials take than the expert's, and what
+        # each simulated step costs beyond the expert's (policy, processors, harness, videos).
+        "ratio_env_steps": policy["env_steps"] / expert["env_steps"],
+        "ratio_s_per_env_step": (policy["wall_s"] / policy["env_steps"]) / (expert_s / expert["env_steps"]),
     }
     show: Callable[[float], str] = lambda x: f"{x:7.2f} s"  # noqa: E731
     trials, wall = policy["trials"], policy["wall_s"]
@@ -232,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python start-up per process: {show(import_s)}")
     print(
         f"s per trial: policy {per_trial['policy']:.3f}, expert {per_trial['expert']:.3f}; "
-        f"ratio {result['ratio_policy_to_expert']:.2f} (target <= 1.5)"
+        f"ratio {result['ratio_policy_to_expert']:.2f} (target <= 1.5) = steps per trial "
+        f"x{result['ratio_env_steps']:.2f} * s per step x{result['ratio_s_per_env_step']:.2f}"
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -78,7 +78,9 @@ STATE_SCALE = Scale(
     "all", 4, NOVEL_REVERSE_PAIRS, 6, 1500, 8, 25, 5, (5,),
     collect_flags=("--action-noise=0.01", "--gripper-flip=0.01"),
     # The EMA of the weights is evaluated: the trained weights swing from checkpoint to checkpoint.
-    policy_flags=("--policy.obs_type=state", "--policy.ema_decay=0.999"),
+    # Batches of one task (= batch_size): one demo draw per step, 3.7x the states/s, no worse closed loop
+    # (results/state_track/pp/task_batches/).
+    policy_flags=("--policy.obs_type=state", "--policy.ema_decay=0.999", "--policy.windows_per_task=8"),
     obs_type="state",
 )  # fmt: skip
 SHIPPED_STATE_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
