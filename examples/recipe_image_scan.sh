@@ -4,7 +4,8 @@
 # pick & place (TASK=pp, the default) or pick & place & push (TASK=ppp),
 # validated on base and novel environments, meta-tested on the 56 novel ones with scenes keyed on each
 # environment's bowl pair. The defaults are the run of checkpoints/scan_pp_image (10 playouts per env, each
-# with a cube of its own colour, 6,000 steps, no EMA; 84.55 % on 56 x 20): with the split's red cube in every
+# with a cube of its own colour, batches of one task, the EMA of the weights, 8,000 steps, step 7,000 chosen;
+# 92.77 % on 56 x 20; TASK_BATCHES=0 EMA=0 STEPS=6000 is the run before it, 84.55 %): with the split's red cube in every
 # playout (CUBES=split, 4,000 steps) the policy finds the cube by its colour and misses the novel yellow one
 # (70.98 %); recipe v2 (EMA=0.999 EPISODES=20) fits the base envs better and generalises worse
 # (results/image_track/). Every step resumes; a DATA folder collected with other knobs is refused, not reused.
@@ -18,7 +19,8 @@
 # (random, the default: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into
 # its own playout folder; split: the split's colour; the demos keep the split's colours either way),
 # TASK_BATCHES (1: every batch of 8 windows from one task, one draw of demos per step, paper Algorithm 1;
-# 3.7x SCAN's training speed, results/benchmarks/train_task_batches.txt; 0 = LeRobot's mixed order, the default).
+# 3.7x SCAN's training speed, results/benchmarks/train_task_batches.txt, the default; 0 = LeRobot's mixed
+# order; without the EMA one-task batches swing, results/image_track/task_batches/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
@@ -35,15 +37,15 @@ TYPE=${TYPE:-scan}
 case "$TYPE" in scan|bc|taskemb|tanet) TYPE_ARGS=() ;; metabc) TYPE_ARGS=(--policy.algorithm=daml) ;;
   *) echo "TYPE must be scan, bc, taskemb, tanet or metabc, not $TYPE" >&2; exit 2 ;; esac
 OUT=${OUT:-outputs/images/${TYPE}_$TASK}
-STEPS=${STEPS:-6000}
+STEPS=${STEPS:-8000}
 EPISODES=${EPISODES:-10}
-EMA=${EMA:-0}  # >0: train an EMA of the weights and evaluate it (steadier in the state track; see above)
+EMA=${EMA:-0.999}  # >0: train an EMA of the weights and evaluate it (0: the trained weights; see above)
 TRIALS=${TRIALS:-20}
 CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
 EXTRA=${EXTRA:-}
 HUE=${HUE:-0}
-TASK_BATCHES=${TASK_BATCHES:-0}
+TASK_BATCHES=${TASK_BATCHES:-1}
 AUG=()
 if [ "$TASK_BATCHES" = 1 ]; then AUG+=(--policy.windows_per_task=8); fi  # = --batch_size below
 if [ "$HUE" != 0 ]; then
