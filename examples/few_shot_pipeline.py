@@ -58,6 +58,7 @@ class Scale:
     collect_flags: tuple[str, ...] = ()  # extra gym-scan-collect flags of the playouts
     policy_flags: tuple[str, ...] = ("--policy.preset=cpu",)
     obs_type: str = "all"  # gym-scan-collect --obs-type
+    task_batches: bool = False  # every batch of one task (--policy.windows_per_task = batch_size)
 
 
 # Every third base environment (all 11 target bowls, both slots) and one novel environment per target bowl,
@@ -78,10 +79,10 @@ STATE_SCALE = Scale(
     "all", 4, NOVEL_REVERSE_PAIRS, 6, 1500, 8, 25, 5, (5,),
     collect_flags=("--action-noise=0.01", "--gripper-flip=0.01"),
     # The EMA of the weights is evaluated: the trained weights swing from checkpoint to checkpoint.
-    # Batches of one task (= batch_size): one demo draw per step, 3.7x the states/s, no worse closed loop
-    # (results/state_track/pp/task_batches/).
-    policy_flags=("--policy.obs_type=state", "--policy.ema_decay=0.999", "--policy.windows_per_task=8"),
+    policy_flags=("--policy.obs_type=state", "--policy.ema_decay=0.999"),
     obs_type="state",
+    # One demo draw per step; with the EMA as good as the mixed order (results/state_track/pp/task_batches/).
+    task_batches=True,
 )  # fmt: skip
 SHIPPED_STATE_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
 # Image BC that grasps (results/perception/, rung (a)), on the 4 base environments it was trained on.
@@ -156,6 +157,7 @@ def train(out: Path, policy: str, task: str, playouts: Path, demos: Path, scale:
         "--policy.device=cpu",
         "--policy.push_to_hub=false",
         *POLICY_FLAGS.get(policy, []),
+        *([f"--policy.windows_per_task={scale.batch_size}"] if scale.task_batches else []),
         *([] if policy == "taskemb" else [f"--policy.max_demo_frames={scale.max_demo_frames}"]),
         f"--policy.demo_root={demos}",
         f"--policy.demo_repo_id=local/scan_{task}_base_ur5e",
