@@ -45,6 +45,7 @@ from gym_scan.dataset import (
     STAGE_KEY,
     STATE_KEY,
     SUMMARY_FILE,
+    embed_only_where_needed,
     make_features,
     write_episode_metadata,
 )
@@ -514,7 +515,7 @@ def collect(cfg: CollectConfig) -> Path:
         tmp.unlink()  # half-written by a killed worker
 
     out = staging / "dataset"
-    with contextlib.closing(iter_staged(cfg, plan_episodes(cfg))) as staged:
+    with contextlib.closing(iter_staged(cfg, plan_episodes(cfg))) as staged, embed_only_where_needed():
         write_dataset(cfg, staged, out, started)
     os.replace(out, cfg.root)
     shutil.rmtree(staging)

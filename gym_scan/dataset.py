@@ -7,6 +7,8 @@ the dataset layout is defined once.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +46,30 @@ def make_features(
         ACTION_KEY: {"dtype": "float32", "shape": (4,), "names": list(_VECTOR_NAMES)},
         STAGE_KEY: {"dtype": "int64", "shape": (1,), "names": ["stage"]},
     }
+
+
+@contextmanager
+def embed_only_where_needed() -> Iterator[None]:
+    """LeRobot 0.6's writer passes every saved episode through `datasets`' `embed_table_storage`, row by row,
+    which only rewrites features holding file bytes (PNG frames). State-only and video datasets have none, so
+    it is the identity there, yet costs ~0.1 s per episode: 60 % of `save_episode` on the state track.
+    Within this block that pass is skipped where no feature needs it (same files: `tests/test_collect.py`)."""
+    import datasets
+    from datasets.features.features import require_storage_embed
+    from lerobot.datasets import dataset_writer
+
+    lerobot_embed = dataset_writer.embed_images
+
+    def embed_images(dataset: datasets.Dataset) -> datasets.Dataset:
+        if any(require_storage_embed(feature) for feature in dataset.features.values()):
+            return lerobot_embed(dataset)
+        return dataset
+
+    dataset_writer.embed_images = embed_images
+    try:
+        yield
+    finally:
+        dataset_writer.embed_images = lerobot_embed
 
 
 def write_episode_metadata(root: str | Path, records: list[dict[str, Any]]) -> Path:

@@ -241,3 +241,40 @@ def test_swapped_demos_carry_the_reverse_environments_tasks(
         assert torch.equal(bank.frames(episodes[0]), original.frames(episodes[0]))
     assert describe(get_environment("base", 0)) not in bank.tasks
     assert not (tmp_path / "swapped.partial").exists()
+
+
+@pytest.mark.parametrize("images", [False, True])
+def test_skipping_the_identity_embedding_writes_the_same_files(tmp_path: Path, images: bool) -> None:
+    """`embed_only_where_needed` skips LeRobot's per-episode embedding pass only where it changes nothing:
+    a state-only dataset is the same table with the same features (only `datasets`' fingerprint of the pass
+    is absent from the schema's metadata); PNG frames are still embedded."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from gym_scan.dataset import ENV_STATE_KEY, embed_only_where_needed, make_features
+
+    rng = np.random.default_rng(0)
+    episodes = [rng.normal(size=(n, 4)).astype(np.float32) for n in (5, 7)]
+
+    def write(root: Path) -> pq.Table:
+        features = make_features(SIZE, False, ["cube_x", "cube_y"], images)
+        ds = LeRobotDataset.create("local/t", fps=10, features=features, root=root, image_writer_threads=0)
+        for vectors in episodes:
+            for v in vectors:
+                frame = {STATE_KEY: v, ENV_STATE_KEY: v[:2], "action": v, STAGE_KEY: np.zeros(1, np.int64)}
+                if images:
+                    frame |= {k: np.full((SIZE, SIZE, 3), int(255 * abs(v[0])) % 255, np.uint8)
+                              for k in (FRONT_KEY, CROP_KEY, DEPTH_KEY)}  # fmt: skip
+                ds.add_frame(frame | {"task": "t"})
+            ds.save_episode()
+        ds.finalize()
+        return pq.read_table(root / "data/chunk-000/file-000.parquet")
+
+    reference = write(tmp_path / "lerobot")
+    with embed_only_where_needed():
+        table = write(tmp_path / "skipped")
+    assert table.equals(reference)
+    info = [json.loads(t.schema.metadata[b"huggingface"])["info"] for t in (table, reference)]
+    assert info[0] == info[1]
+    if images:
+        first = table.column(FRONT_KEY)[0].as_py()
+        assert first["bytes"].startswith(b"\x89PNG")
