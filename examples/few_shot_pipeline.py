@@ -221,7 +221,10 @@ def pipeline(out: Path, policy: str, task: str, scale: Scale, shipped: Path | No
         runs[f"shipped_{shipped.name}"] = shipped
     lines = []
     for name, path in runs.items():
-        controls = {"": ()} if scale.obs_type != "state" else {"": (), "_swapped": ("--swap-demos",)}
+        controls = {"": ()}
+        # The controls of the run trained here (the shipped checkpoint's are in results/state_track/).
+        if name == policy and scale.obs_type == "state":
+            controls["_swapped"] = ("--swap-demos",)
         if name == policy and any(f.startswith("--policy.ema_decay=") for f in scale.policy_flags):
             controls["_trained_weights"] = ("--trained-weights",)  # the same run without its EMA
         for suffix, flags in controls.items():
