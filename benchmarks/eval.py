@@ -41,6 +41,7 @@ import gym_scan
 from gym_scan.bowls import ENVIRONMENTS
 from gym_scan.collect import parse_env_indices
 from gym_scan.env import ScanEnv
+from gym_scan.ik import DLSSolver
 from lerobot_scan.envs.configs import ScanEnvConfig
 from lerobot_scan.protocol.eval_videos import videos_per_env
 from lerobot_scan.protocol.fewshot_eval import FewShotRun, env_obs_type
@@ -80,6 +81,7 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
     timers = Timers()
     timers.wrap(ScanEnv, "step", "env_step")
     timers.wrap(ScanEnv, "_observation", "observation")
+    timers.wrap(DLSSolver, "solve", "ik")
     start = time.perf_counter()
     try:
         envs = env_cfg.create_envs(n_envs=batch)[env_cfg.task]
@@ -118,6 +120,7 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
         "rollout_s": end - made,
         "split_s": {
             "env_physics": timers.seconds["env_step"] - timers.seconds["observation"],
+            "env_ik": timers.seconds["ik"],  # part of env_physics
             "observation_render": timers.seconds["observation"],
         },
     }
@@ -135,6 +138,7 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
     timers.wrap(lerobot_eval, "make_policy", "startup_policy")
     timers.wrap(ScanEnv, "step", "env_step")
     timers.wrap(ScanEnv, "_observation", "observation")
+    timers.wrap(DLSSolver, "solve", "ik")
     timers.wrap(ScanEnv, "render", "video_frames")
     timers.wrap(lerobot_eval, "write_video", "video_encode")  # in threads, overlapping the rollouts
     timers.wrap(DataProcessorPipeline, "__call__", "processors")
@@ -161,6 +165,7 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
         "policy": s["policy"],
     }
     split["harness_other"] = wall - sum(split.values())
+    split["env_ik"] = s["ik"]  # part of env_physics; not in the sum
     split["video_encode_threads"] = s["video_encode"]  # overlaps the above; not in the sum
     return {
         "trials": info["overall"]["n_episodes"],
