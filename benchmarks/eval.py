@@ -15,7 +15,7 @@ processors and no video. The printed ratio is policy-run time per trial / expert
 beside it, since every `lerobot-eval` process pays it.
 
     .venv/bin/python benchmarks/eval.py --policy-path checkpoints/scan_pp_image \\
-        --demo-root data/images/pp_novel_ur5e --env-indices 0-3 --episodes-per-env 10 --batch-size 10
+        --demo-root data/images/pp_novel_ur5e --env-indices 0-3 --batch-size 10
     .venv/bin/python benchmarks/eval.py --policy-path checkpoints/scan_pp_state \\
         --demo-root data/state/pp_novel_ur5e --render-size 32
 """
@@ -67,8 +67,11 @@ class Timers:
                 self.seconds[key] += time.perf_counter() - start
                 self.calls[key] += 1
 
-        self._restore.append((owner, name, original))
-        setattr(owner, name, timed)
+        self.replace(owner, name, timed)
+
+    def replace(self, owner: Any, name: str, replacement: Any) -> None:
+        self._restore.append((owner, name, getattr(owner, name)))
+        setattr(owner, name, replacement)
 
     def restore(self) -> None:
         for owner, name, original in reversed(self._restore):
@@ -143,6 +146,14 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
     timers.wrap(lerobot_eval, "write_video", "video_encode")  # in threads, overlapping the rollouts
     timers.wrap(DataProcessorPipeline, "__call__", "processors")
     timers.wrap(DemoConditionedPolicy, "select_action", "policy")
+    rollouts_start: list[float] = []  # when lerobot-eval, set up, starts its rollouts
+    eval_policy_all = lerobot_eval.eval_policy_all
+
+    def first_rollout(*args: Any, **kwargs: Any) -> Any:
+        rollouts_start.append(time.perf_counter())
+        return eval_policy_all(*args, **kwargs)
+
+    timers.replace(lerobot_eval, "eval_policy_all", first_rollout)
     argv = sys.argv
     sys.argv = ["lerobot-eval", *run.eval_args(shots, out)]
     start = time.perf_counter()
@@ -155,9 +166,13 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
         timers.restore()
     info = json.loads((out / "eval_info.json").read_text())
     s = timers.seconds
+    # Set-up before the rollouts that is neither the envs nor the policy: parsing the command line (draccus
+    # reads every config class's docstrings), plugins, processors. Paid once per `lerobot-eval` process.
+    setup = rollouts_start[0] - start
     split = {
         "startup_envs": s["startup_envs"],
         "startup_policy": s["startup_policy"],
+        "startup_cli_processors": setup - s["startup_envs"] - s["startup_policy"],
         "env_physics": s["env_step"] - s["observation"],
         "observation_render": s["observation"],
         "video_frames": s["video_frames"],
@@ -171,6 +186,7 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
         "trials": info["overall"]["n_episodes"],
         "success": info["overall"]["pc_success"] / 100,
         "wall_s": wall,
+        "setup_s": setup,
         "split_s": split,
         "policy_calls": timers.calls["policy"],
         "env_steps": timers.calls["env_step"],
@@ -191,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--demo-root", type=Path, required=True)
     p.add_argument("--task", default="ScanPickPlace-v0")
     p.add_argument("--env-indices", default="0-3")
-    p.add_argument("--episodes-per-env", type=int, default=10)
+    p.add_argument("--episodes-per-env", type=int, default=20, help="the meta-test's (paper: 20)")
     p.add_argument("--batch-size", type=int, default=10)
     p.add_argument("--shots", type=int, default=5)
     p.add_argument("--seed", type=int, default=1000)
@@ -231,6 +247,10 @@ def main(argv: list[str] | None = None) -> int:
         # each simulated step costs beyond the expert's (policy, processors, harness, videos).
         "ratio_env_steps": policy["env_steps"] / expert["env_steps"],
         "ratio_s_per_env_step": (policy["wall_s"] / policy["env_steps"]) / (expert_s / expert["env_steps"]),
+        # Without either run's set-up (a process's fixed cost, which a 56 x 20 meta-test pays twice, once
+        # per worker, over 1,120 trials): what the policy and the harness add to every trial.
+        "ratio_rollouts": ((policy["wall_s"] - policy["setup_s"]) / policy["trials"])
+        / (expert["rollout_s"] / expert["trials"]),
     }
     show: Callable[[float], str] = lambda x: f"{x:7.2f} s"  # noqa: E731
     trials, wall = policy["trials"], policy["wall_s"]
@@ -246,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         f"ratio {result['ratio_policy_to_expert']:.2f} (target <= 1.5) = steps per trial "
         f"x{result['ratio_env_steps']:.2f} * s per step x{result['ratio_s_per_env_step']:.2f}"
     )
+    print(f"rollouts alone (set-up of both runs left out): ratio {result['ratio_rollouts']:.2f}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2) + "\n")
