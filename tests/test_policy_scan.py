@@ -62,6 +62,26 @@ def test_training_steps_on_a_foreign_dataset(setup, dataset_root):
         assert info["tasks"] == len(set(batch["task"]))
 
 
+def test_table5_ablations_train_without_their_modules(setup, dataset_root):
+    """`inverse_model=False` and `visual_self_attention=False` (supplementary Table 5) build neither module,
+    and a training step runs and learns through what is left."""
+    from lerobot_scan.policies.common.visual import ChannelSelfAttention2d
+
+    cfg = small_config(inverse_model=False, visual_self_attention=False)
+    ablated = make_training_setup(cfg, REPO, dataset_root, batch_size=6)
+    policy = ablated.policy
+    assert policy.actor.inverse_model is None
+    assert not any(isinstance(m, ChannelSelfAttention2d) for m in policy.modules())
+    assert any(isinstance(m, ChannelSelfAttention2d) for m in setup.policy.modules())  # the default
+    policy.train()
+    loss, info = policy.forward(next(ablated.batches()))
+    loss.backward()
+    assert set(info) == {"l_pos_act", "l_g_act", "tasks"} and math.isfinite(loss.item())
+    assert all(p.grad is not None for p in policy.visual_rgbd.parameters())
+    with pytest.raises(ValueError, match="visual_self_attention"):
+        ScanConfig(obs_type="state", visual_self_attention=False)
+
+
 def test_overfits_one_batch(dataset_root):
     torch.manual_seed(0)
     setup = make_training_setup(small_config(random_shift=0), REPO, dataset_root, batch_size=8)

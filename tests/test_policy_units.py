@@ -94,6 +94,20 @@ def test_total_loss_weights_and_masks():
     assert out_act.mean.abs().max() <= 1.0  # Tanh
 
 
+def test_without_an_inverse_model_its_losses_are_left_out():
+    """Supplementary Table 5's ablation: no inverse model is built and L_total is the action head's alone."""
+    torch.manual_seed(0)
+    actor = ActorNet(8, 4, 6, 4, (16,), max_len=10, inverse_model=False)
+    assert actor.inverse_model is None
+    with pytest.raises(RuntimeError, match="without an inverse model"):
+        actor.inverse(*[torch.randn(2, 8)] * 4)
+    emb, action, mask = torch.randn(5, 8), torch.rand(5, 4) * 2 - 1, torch.ones(5, dtype=torch.bool)
+    out_act = actor.act(emb, emb, torch.randn(5, 4), torch.randn(5, 6), torch.arange(5))
+    total, terms = actor_losses(out_act, None, action, mask, mask, lambda_pos=2.0, lambda_g=0.5)
+    assert set(terms) == {"l_pos_act", "l_g_act"}
+    assert total.item() == pytest.approx(2.0 * terms["l_pos_act"] + 0.5 * terms["l_g_act"], rel=1e-6)
+
+
 def test_head_output_to_action_is_plus_minus_one_gripper():
     out = _head([[0.1, 0.2, 0.3], [0.0, 0.0, 0.0]], [0.0, 0.0, 0.0], [[0.0, 2.0], [2.0, 0.0]])
     expected = torch.tensor([[0.1, 0.2, 0.3, 1.0], [0.0, 0.0, 0.0, -1.0]])

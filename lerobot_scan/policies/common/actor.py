@@ -120,6 +120,7 @@ class ActorNet(nn.Module):
         max_len: maximum length of the positional encoding (100 in the paper); later steps use the last row.
         positional_encoding: False leaves PE_1D out (an ablation: the step index can act as a clock).
         init_log_sigma: initial log standard deviation of both heads' positions (normalised units).
+        inverse_model: False builds no inverse model (the ablation of supplementary Table 5).
     """
 
     def __init__(
@@ -132,12 +133,17 @@ class ActorNet(nn.Module):
         max_len: int,
         positional_encoding: bool = True,
         init_log_sigma: float = 0.0,
+        inverse_model: bool = True,
     ):
         super().__init__()
         self.positional_encoding = positional_encoding
         in_act = 2 * embed_dim + state_dim + task_dim
         self.action_head = GaussianGripperHead(in_act, hidden_dims, action_dim - 1, init_log_sigma)
-        self.inverse_model = GaussianGripperHead(4 * embed_dim, hidden_dims, action_dim - 1, init_log_sigma)
+        self.inverse_model = (
+            GaussianGripperHead(4 * embed_dim, hidden_dims, action_dim - 1, init_log_sigma)
+            if inverse_model
+            else None
+        )
         self.register_buffer("pe", sinusoidal_positional_encoding(max_len, in_act), persistent=False)
 
     def act(
@@ -152,12 +158,14 @@ class ActorNet(nn.Module):
 
     def inverse(self, emb_p: Tensor, emb_crp: Tensor, emb_p_next: Tensor, emb_crp_next: Tensor) -> HeadOutput:
         """All (B, D): the frames at t and t+1."""
+        if self.inverse_model is None:
+            raise RuntimeError("this ActorNet was built without an inverse model (inverse_model=False)")
         return self.inverse_model(torch.cat([emb_p, emb_crp, emb_p_next, emb_crp_next], dim=-1))
 
 
 def actor_losses(
     out_act: HeadOutput,
-    out_inv: HeadOutput,
+    out_inv: HeadOutput | None,
     action: Tensor,
     act_mask: Tensor,
     inv_mask: Tensor,
@@ -165,7 +173,8 @@ def actor_losses(
     lambda_g: float,
     act_gripper_weight: Tensor | None = None,
 ) -> tuple[Tensor, dict[str, float]]:
-    """L_total = lambda^pos (L^pos_act + L^pos_inv) + lambda^g (L^g_act + L^g_inv) (Methodology).
+    """L_total = lambda^pos (L^pos_act + L^pos_inv) + lambda^g (L^g_act + L^g_inv) (Methodology); without
+    an inverse model (``out_inv`` None, the ablation) the two inverse terms are left out.
 
     Args:
         action: (B, action_dim) normalised target actions; the last dimension is the gripper, "open"
@@ -179,13 +188,15 @@ def actor_losses(
     pos, is_open = action[:, :-1], action[:, -1] > 0
     terms = {
         "l_pos_act": position_nll(out_act, pos, act_mask),
-        "l_pos_inv": position_nll(out_inv, pos, inv_mask),
         "l_g_act": gripper_nll(
             out_act, is_open, act_mask if act_gripper_weight is None else act_gripper_weight
         ),
-        "l_g_inv": gripper_nll(out_inv, is_open, inv_mask),
     }
-    total = lambda_pos * (terms["l_pos_act"] + terms["l_pos_inv"]) + lambda_g * (
-        terms["l_g_act"] + terms["l_g_inv"]
-    )
-    return total, {k: v.item() for k, v in terms.items()}
+    if out_inv is not None:
+        terms |= {
+            "l_pos_inv": position_nll(out_inv, pos, inv_mask),
+            "l_g_inv": gripper_nll(out_inv, is_open, inv_mask),
+        }
+    positions = sum(v for k, v in terms.items() if k.startswith("l_pos"))
+    grippers = sum(v for k, v in terms.items() if k.startswith("l_g"))
+    return lambda_pos * positions + lambda_g * grippers, {k: v.item() for k, v in terms.items()}

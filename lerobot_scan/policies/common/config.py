@@ -68,6 +68,10 @@ class DemoConditionedConfig(PreTrainedConfig):
             before centimetre errors weigh in the loss (docs/design.md).
         positional_encoding: add PE_1D(t) to the action head's input (the paper's choice); False for the
             ablation that keeps the step out of the policy.
+        inverse_model: train the inverse dynamics model (L^pos_inv + L^g_inv) beside the action head (the
+            paper); False for supplementary Table 5's ablation without it.
+        visual_self_attention: the two self-attention modules of every visual trunk (the paper); False for
+            Table 5's ablation without them (the image track: the state track has no trunk).
         dropout: dropout after the visual heads' dense layer (0.5, supp. Table 2).
         pooling: how the visual trunks pool their final feature map: "mean" (global average, the paper),
             "keypoints" (spatial softmax, Levine et al. 2016: the expected image position of each channel) or
@@ -137,6 +141,8 @@ class DemoConditionedConfig(PreTrainedConfig):
     actor_hidden_dims: tuple[int, ...] = (256, 128)
     max_episode_len: int = 100
     positional_encoding: bool = True
+    inverse_model: bool = True
+    visual_self_attention: bool = True
     init_log_sigma: float = -2.0
     dropout: float = 0.5
     pooling: str = "mean"
@@ -213,6 +219,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`aux_state_weight` must be >= 0. Got {self.aux_state_weight}.")
         if self.vision_lr is not None and self.vision_lr <= 0:
             raise ValueError(f"`vision_lr` must be > 0 (or None: `lr`). Got {self.vision_lr}.")
+        if not self.visual_self_attention and self.obs_type == "state":
+            raise ValueError("`visual_self_attention` is for the image track: the state track has no trunk.")
         if self.aux_state_weight > 0 and self.obs_type == "state":
             raise ValueError("`aux_state_weight` is for the image track: the state track sees the positions.")
         if not 0.0 <= self.ema_decay < 1.0:

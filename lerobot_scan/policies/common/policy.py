@@ -83,7 +83,7 @@ class PlayoutStates:
         act_mask: (N,) bool, real (not padded) states; inv_mask: (N,) bool, real (t, t+1) pairs.
         gripper_weight: (N,) float weight of each state's gripper loss: 0 on padding,
             ``gripper_change_weight`` where the gripper command differs from the window's previous state's.
-        out_inv: the inverse model's prediction for each state's (t, t+1) pair.
+        out_inv: the inverse model's prediction for each state's (t, t+1) pair (None without one).
         tasks, episodes: (N) task and own episode of each state (None when demos come from another dataset).
     """
 
@@ -95,7 +95,7 @@ class PlayoutStates:
     act_mask: Tensor
     inv_mask: Tensor
     gripper_weight: Tensor
-    out_inv: HeadOutput
+    out_inv: HeadOutput | None
     tasks: list[str]
     episodes: list[int | None]
 
@@ -152,7 +152,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                 self.visual_rgbd.set_noisy_dims(names, config.appearance_suffixes)
         else:
             head = dict(trunk=config.trunk, embed_dim=config.embed_dim, dropout=config.dropout,
-                        image_size=config.image_size, pooling=config.pooling)  # fmt: skip
+                        image_size=config.image_size, pooling=config.pooling,
+                        self_attention=config.visual_self_attention)  # fmt: skip
             self.visual_rgbd = VisualHead(use_depth=config.depth_key is not None, **head)
             self.visual_crop = VisualHead(use_depth=False, **head)
         self.state_readout = make_state_readout(config, dataset_meta, kwargs.get("dataset_stats"))
@@ -171,6 +172,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             config.max_episode_len,
             config.positional_encoding,
             config.init_log_sigma,
+            config.inverse_model,
         )
 
         self._demo_bank: DemoBank | None = None
@@ -418,10 +420,12 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         b = batch[OBS_STATE].shape[0]
         emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x.flatten(0, 1), augment=self.training)
         emb_p, emb_crp = emb_p.view(b, w + 1, -1), emb_crp.view(b, w + 1, -1)
-        out_inv = self.actor.inverse(
-            emb_p[:, :w].flatten(0, 1), emb_crp[:, :w].flatten(0, 1),
-            emb_p[:, 1:].flatten(0, 1), emb_crp[:, 1:].flatten(0, 1),
-        )  # fmt: skip
+        out_inv = None
+        if self.config.inverse_model:
+            out_inv = self.actor.inverse(
+                emb_p[:, :w].flatten(0, 1), emb_crp[:, :w].flatten(0, 1),
+                emb_p[:, 1:].flatten(0, 1), emb_crp[:, 1:].flatten(0, 1),
+            )  # fmt: skip
         act_mask = ~batch[f"{ACTION}_is_pad"][:, :w]
         inv_mask = act_mask & ~batch[f"{self.config.scene_key}_is_pad"][:, 1 : w + 1]
         is_open = batch[ACTION][:, :w, -1] > 0

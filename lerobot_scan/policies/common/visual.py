@@ -88,6 +88,10 @@ class ChannelSelfAttention2d(nn.Module):
         return x + self.gamma * out
 
 
+def _attention(channels: int, enabled: bool) -> nn.Module:
+    return ChannelSelfAttention2d(channels) if enabled else nn.Identity()
+
+
 class SAResNet18(nn.Module):
     """SA-ResNet18 (supplementary Figure 3, middle): ResNet18 with self-attention at its head and tail.
 
@@ -98,7 +102,7 @@ class SAResNet18(nn.Module):
     Output: (B, 512) after global average pooling, (B, 1024) keypoints, (B, 576) multiscale.
     """
 
-    def __init__(self, in_channels: int, pooling: str = "mean"):
+    def __init__(self, in_channels: int, pooling: str = "mean", self_attention: bool = True):
         super().__init__()
         self.keypoints = SpatialSoftmax() if pooling == "keypoints" else None
         self.fine = FineKeypoints(64) if pooling == "multiscale" else None
@@ -108,9 +112,9 @@ class SAResNet18(nn.Module):
         if in_channels != 3:
             resnet.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
-        self.head_attention = ChannelSelfAttention2d(64)
+        self.head_attention = _attention(64, self_attention)
         self.layers = nn.Sequential(resnet.layer1, resnet.layer2, resnet.layer3, resnet.layer4)
-        self.tail_attention = ChannelSelfAttention2d(512)
+        self.tail_attention = _attention(512, self_attention)
 
     def forward(self, x: Tensor) -> Tensor:
         """x: (B, in_channels, H, W) -> (B, out_dim)."""
@@ -134,7 +138,7 @@ class SmallSATrunk(nn.Module):
     Output: (B, 4 * width) mean-pooled, (B, 8 * width) keypoints, (B, 4 * width + 64) multiscale.
     """
 
-    def __init__(self, in_channels: int, width: int = 16, pooling: str = "mean"):
+    def __init__(self, in_channels: int, width: int = 16, pooling: str = "mean", self_attention: bool = True):
         super().__init__()
         act = nn.LeakyReLU(0.2)
         self.keypoints = SpatialSoftmax() if pooling == "keypoints" else None
@@ -144,9 +148,9 @@ class SmallSATrunk(nn.Module):
             nn.Conv2d(width, 2 * width, 3, stride=2, padding=1), act,
             nn.Conv2d(2 * width, 4 * width, 3, stride=2, padding=1), act,
         )  # fmt: skip
-        self.head_attention = ChannelSelfAttention2d(4 * width)
+        self.head_attention = _attention(4 * width, self_attention)
         self.layers = nn.Sequential(nn.Conv2d(4 * width, 4 * width, 3, stride=last_stride, padding=1), act)
-        self.tail_attention = ChannelSelfAttention2d(4 * width)
+        self.tail_attention = _attention(4 * width, self_attention)
         self.fine = FineKeypoints(2 * width) if pooling == "multiscale" else None
         self.out_dim = 4 * width * (2 if self.keypoints is not None else 1)
         self.out_dim += 2 * N_FINE_KEYPOINTS if self.fine is not None else 0
@@ -158,14 +162,17 @@ class SmallSATrunk(nn.Module):
         return out if self.fine is None else torch.cat([out, self.fine(fine)], dim=-1)
 
 
-def make_trunk(name: str, in_channels: int, pooling: str = "mean") -> SAResNet18 | SmallSATrunk:
-    """Build the trunk named by the preset ("small" or "sa_resnet18") with its pooling."""
+def make_trunk(
+    name: str, in_channels: int, pooling: str = "mean", self_attention: bool = True
+) -> SAResNet18 | SmallSATrunk:
+    """Build the trunk named by the preset ("small" or "sa_resnet18") with its pooling; without its two
+    self-attention modules when ``self_attention`` is False (supplementary Table 5's ablation)."""
     if pooling not in POOLINGS:
         raise ValueError(f"Unknown pooling {pooling!r}; available: {', '.join(POOLINGS)}.")
     if name == "sa_resnet18":
-        return SAResNet18(in_channels, pooling=pooling)
+        return SAResNet18(in_channels, pooling=pooling, self_attention=self_attention)
     if name == "small":
-        return SmallSATrunk(in_channels, pooling=pooling)
+        return SmallSATrunk(in_channels, pooling=pooling, self_attention=self_attention)
     raise ValueError(f"Unknown trunk {name!r}; available: {', '.join(TRUNKS)}.")
 
 
@@ -180,6 +187,7 @@ class VisualHead(nn.Module):
         dropout: dropout rate (0.5 in the paper).
         image_size: frames are resized to (image_size, image_size) if they differ.
         pooling: the trunks' pooling, "mean" (the paper) or "keypoints".
+        self_attention: the trunks' self-attention modules (False: the ablation of supp. Table 5).
     """
 
     def __init__(
@@ -190,11 +198,12 @@ class VisualHead(nn.Module):
         dropout: float,
         image_size: int,
         pooling: str = "mean",
+        self_attention: bool = True,
     ):
         super().__init__()
         self.image_size = image_size
-        self.rgb_trunk = make_trunk(trunk, 3, pooling)
-        self.depth_trunk = make_trunk(trunk, 1, pooling) if use_depth else None
+        self.rgb_trunk = make_trunk(trunk, 3, pooling, self_attention)
+        self.depth_trunk = make_trunk(trunk, 1, pooling, self_attention) if use_depth else None
         feat_dim = self.rgb_trunk.out_dim + (self.depth_trunk.out_dim if use_depth else 0)
         self.proj = nn.Sequential(nn.Linear(feat_dim, embed_dim), nn.LeakyReLU(0.2), nn.Dropout(dropout))
 

@@ -354,8 +354,8 @@ class MetaBCPolicy(DemoConditionedPolicy):
         return emb_d, self.visual_crop(demos.crop.to(emb_d.device).float() / 255)
 
 
-def _rows(out: HeadOutput, idx: Tensor) -> HeadOutput:
-    return HeadOutput(out.mean[idx], out.log_sigma, out.gripper_logits[idx])
+def _rows(out: HeadOutput | None, idx: Tensor) -> HeadOutput | None:
+    return None if out is None else HeadOutput(out.mean[idx], out.log_sigma, out.gripper_logits[idx])
 
 
 def _kept_rows(bank: DemoBank, episode: int) -> np.ndarray:
