@@ -121,12 +121,17 @@ def test_train_then_eval(collected, tmp_path):
 
     # Experiment 2 of the paper: K demos of which n = 0..K are sub-optimal, collected and evaluated.
     robust_dir = tmp_path / "robust"
-    run([str(BIN / "scan-robustness"), f"--policy=scan={ckpt}", "--k=1", "--episodes=1", "--env-index=0",
-         "--max-episode-steps=3", f"--output-dir={robust_dir}"], cwd=tmp_path)  # fmt: skip
+    robust_args = [str(BIN / "scan-robustness"), f"--policy=scan={ckpt}", "--k=1", "--episodes=1",
+                   "--max-episode-steps=3", f"--output-dir={robust_dir}"]  # fmt: skip
+    run([*robust_args, "--env-indices=0,1"], cwd=tmp_path)
     robust = json.loads((robust_dir / "results.json").read_text())
     assert set(robust["success"]["scan"]) == {"0", "1"} and (robust_dir / "results.png").exists()
+    assert set(robust["per_env"]["scan"]["1"]) == {"0", "1"} and robust["env_indices"] == [0, 1]
     episodes = [json.loads(line) for line in (robust_dir / "demos/sub1/meta/scan_episodes.jsonl").open()]
-    assert [e["suboptimal"] for e in episodes] == [True]
+    assert [e["suboptimal"] for e in episodes] == [True, True]  # one demo per env, K = 1
+    # A rerun over other environments into the same folder is refused, not mixed with the first's demos.
+    rerun = subprocess.run([*robust_args, "--env-indices=2"], cwd=tmp_path, capture_output=True, text=True)
+    assert rerun.returncode == 2 and "different arguments" in rerun.stderr, rerun.stderr[-2000:]
 
     # Fine-tuning (same expert, demos with actions) is one lerobot-train from the checkpoint at lr 2e-5.
     ft_dir = tmp_path / "finetune"
