@@ -70,10 +70,10 @@ NOVEL_BALANCED = "3,7,18,22,33,37,48,52"
 NOVEL_REVERSE_PAIRS = "0,7,16,23,32,39,48,55"
 SCALES = {
     # Proves every stage of the image track runs (2 base environments, 30 steps), far too small to learn.
-    "tiny": Scale("0-1", 6, "0-1", 5, 30, 8, 10, 2, (5,)),
+    "tiny": Scale("0-1", 6, "0-1", 5, 30, 8, 10, 2, (5,), task_batches=True),
     # The first real run of the README (about 15-45 min of training per policy on 2 CPU cores).
-    "cpu": Scale(BASE_EVERY_THIRD, 6, NOVEL_BALANCED, 5, 500, 16, 10, 5, (5,)),
-}
+    "cpu": Scale(BASE_EVERY_THIRD, 6, NOVEL_BALANCED, 5, 500, 16, 10, 5, (5,), task_batches=True),
+}  # batches of one task, as the image recipe (examples/recipe_image_scan.sh) trains
 # The state track: all base environments, noise-injected playouts (DART), demos as environment states.
 STATE_SCALE = Scale(
     "all", 4, NOVEL_REVERSE_PAIRS, 6, 1500, 8, 25, 5, (5,),
