@@ -22,7 +22,7 @@ from typing import Any
 
 from gym_scan.bowls import ENVIRONMENTS
 from gym_scan.collect import CollectError, parse_env_indices
-from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun, console_script
+from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun, console_script, env_obs_type
 from lerobot_scan.protocol.preflight import check_checkpoint
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
 
@@ -35,6 +35,8 @@ def collect_demo_set(args: argparse.Namespace, n_suboptimal: int) -> tuple[Path,
     task = TASK_FLAGS[args.task]
     repo_id = f"local/robustness_{task}_{args.split}_{args.robot}_sub{n_suboptimal}"
     root = args.output_dir / "demos" / f"sub{n_suboptimal}"
+    # Environment states only when every policy reads states (no frames to render), else the cameras too.
+    state_only = all(env_obs_type(path) == "state" for _, path in args.policy)
     cmd = [
         console_script("gym-scan-collect"),
         f"--task={task}",
@@ -47,6 +49,7 @@ def collect_demo_set(args: argparse.Namespace, n_suboptimal: int) -> tuple[Path,
         f"--root={root}",
         f"--repo-id={repo_id}",
         f"--workers={args.workers}",
+        f"--obs-type={'state' if state_only else 'all'}",
     ]
     print("[scan-robustness] " + " ".join(cmd), flush=True)
     subprocess.run(cmd, check=True)
@@ -65,6 +68,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
         std = [100 * results["success_std"][name][n] for n in ns]
         ax.errorbar([int(n) for n in ns], [100 * curve[n] for n in ns], yerr=std, marker="o", capsize=3,
                     label=name)  # fmt: skip
+    ax.set_xticks(range(results["k"] + 1))
     ax.set_xlabel(f"sub-optimal demonstrations among K={results['k']}")
     ax.set_ylabel("success (%, mean ± std over envs)")
     ax.set_ylim(-2, 102)
