@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from gym_scan import collect
+from gym_scan import collect, collect_plan
 from gym_scan.dataset import SUMMARY_FILE
 
 
@@ -23,9 +23,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--task", choices=sorted(collect.TASK_IDS), default="pp")
-    parser.add_argument("--split", choices=collect.SPLITS, default="base")
-    parser.add_argument("--robot", choices=collect.ROBOTS, default="panda")
+    parser.add_argument("--task", choices=sorted(collect_plan.TASK_IDS), default="pp")
+    parser.add_argument("--split", choices=collect_plan.SPLITS, default="base")
+    parser.add_argument("--robot", choices=collect_plan.ROBOTS, default="panda")
     parser.add_argument("--envs", type=int, default=2, help="env indices 0..envs-1")
     parser.add_argument("--episodes", type=int, default=5, help="demos per env")
     parser.add_argument("--image-size", type=int, default=64)
@@ -40,7 +40,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for video in (False, True):
             name = "video" if video else "images"
-            cfg = collect.CollectConfig(
+            cfg = collect_plan.CollectConfig(
                 task=args.task, split=args.split, robot=args.robot, env_indices=tuple(range(args.envs)),
                 episodes_per_env=args.episodes, root=Path(tmp) / name, repo_id="local/bench",
                 image_size=args.image_size, workers=args.workers, video=video,

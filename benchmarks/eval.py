@@ -39,7 +39,7 @@ from lerobot.envs.utils import NEW_ROLLOUT_OPTION
 
 import gym_scan
 from gym_scan.bowls import ENVIRONMENTS
-from gym_scan.collect import parse_env_indices
+from gym_scan.collect_plan import parse_env_indices
 from gym_scan.env import ScanEnv
 from gym_scan.ik import DLSSolver
 from lerobot_scan.envs.configs import ScanEnvConfig

@@ -17,356 +17,39 @@ Example::
 from __future__ import annotations
 
 import argparse
-import colorsys
 import contextlib
 import json
 import logging
-import multiprocessing as mp
 import os
 import shutil
-import signal
 import sys
-import threading
 import time
-from collections.abc import Iterable, Iterator
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
-from gym_scan.dataset import (
-    ACTION_KEY,
-    CROP_KEY,
-    DEPTH_KEY,
-    ENV_STATE_KEY,
-    FRONT_KEY,
-    STAGE_KEY,
-    STATE_KEY,
-    SUMMARY_FILE,
-    embed_only_where_needed,
-    make_features,
-    write_episode_metadata,
+from gym_scan.collect_plan import (
+    ARGS_FILE,
+    CUBE_COLOURS,
+    DATASET_ARGS,
+    DEFAULT_PRESET,
+    EPISODE_ARGS,
+    OBS_TYPES,
+    PRESETS,
+    ROBOTS,
+    SPLITS,
+    TASK_IDS,
+    CollectConfig,
+    CollectError,
+    parse_env_indices,
+    plan_episodes,
 )
-from gym_scan.labels import format_check, label_check
+from gym_scan.dataset import SUMMARY_FILE, embed_only_where_needed
+from gym_scan.labels import format_check
+from gym_scan.staging import iter_staged, write_dataset
 
 logger = logging.getLogger("gym_scan.collect")
-
-TASK_IDS = {"pp": "ScanPickPlace-v0", "ppp": "ScanPickPlacePush-v0"}
-SPLITS = ("base", "novel")
-ROBOTS = ("panda", "ur5e")
-PRESETS: dict[str, dict[str, Any]] = {
-    "small": {"env_indices": "0-9", "episodes_per_env": 8},
-    "paper": {"env_indices": "all", "episodes_per_env": 40},  # "40 demonstrations" per arm and environment
-}
-DEFAULT_PRESET = "small"
-STAGING_SUFFIX = ".partial"
-ARGS_FILE = "collect_args.json"
-# Arguments that change what a staged episode contains; the rest only change how the dataset is written.
-# `workers` and `max_retries` change neither (raising --max-retries to get past a failing env must resume).
-EPISODE_ARGS = (
-    "task",
-    "split",
-    "robot",
-    "env_indices",
-    "episodes_per_env",
-    "suboptimal_fraction",
-    "image_size",
-    "seed",
-    "action_noise",
-    "gripper_flip",
-    "obs_type",
-    "cube_colours",
-)
-# What a dataset records: "all" = cameras + agent_pos + environment_state; "state" = no cameras (fast).
-OBS_TYPES = ("all", "state")
-# The cube's colour per episode: the split's (red on base, yellow on novel), or one drawn per playout.
-CUBE_COLOURS = ("split", "random")
-DATASET_ARGS = (*EPISODE_ARGS, "video", "repo_id")
-
-
-class CollectError(RuntimeError):
-    """Raised for arguments that would mix or corrupt datasets, and for an expert that keeps failing."""
-
-
-@dataclass(frozen=True)
-class CollectConfig:
-    """What to collect and where; `EPISODE_ARGS`/`DATASET_ARGS` fix which fields must match on resume."""
-
-    task: str
-    split: str
-    robot: str
-    env_indices: tuple[int, ...]
-    episodes_per_env: int
-    root: Path
-    repo_id: str
-    suboptimal_fraction: float = 0.0
-    image_size: int = 64
-    seed: int = 0
-    action_noise: float = 0.0
-    gripper_flip: float = 0.0
-    obs_type: str = "all"
-    cube_colours: str = "split"
-    video: bool = False
-    workers: int = 1
-    max_retries: int = 20
-
-    def fingerprint(self, keys: tuple[str, ...]) -> dict[str, Any]:
-        """JSON-comparable values of `keys` (tuples become lists, as after a JSON round trip)."""
-        values = asdict(self)
-        return {k: list(values[k]) if isinstance(values[k], tuple) else values[k] for k in keys}
-
-    @property
-    def staging(self) -> Path:
-        return self.root.with_name(self.root.name + STAGING_SUFFIX)
-
-
-@dataclass(frozen=True, order=True)
-class EpisodeSpec:
-    """One demonstration to collect; ordering = dataset order (env index, then episode number)."""
-
-    env_index: int
-    episode: int
-    suboptimal: bool = field(compare=False)
-
-    @property
-    def name(self) -> str:
-        return f"env{self.env_index:03d}_ep{self.episode:03d}"
-
-
-def episode_seed(seed: int, env_index: int, episode: int, retry: int) -> int:
-    """Reset seed of one attempt; a pure function of its arguments so resumed runs replay the same scenes."""
-    return int(np.random.SeedSequence([seed, env_index, episode, retry]).generate_state(1)[0])
-
-
-def suboptimal_episodes(seed: int, env_index: int, episodes_per_env: int, fraction: float) -> set[int]:
-    """Episode numbers of an env that use the sub-optimal expert: round(fraction * n), by a seeded draw."""
-    count = round(fraction * episodes_per_env)
-    rng = np.random.default_rng([seed, env_index, 7919])
-    return {int(i) for i in rng.choice(episodes_per_env, size=count, replace=False)}
-
-
-def plan_episodes(cfg: CollectConfig) -> list[EpisodeSpec]:
-    """Every episode of the dataset, in dataset order."""
-    specs = []
-    for env_index in cfg.env_indices:
-        sub = suboptimal_episodes(cfg.seed, env_index, cfg.episodes_per_env, cfg.suboptimal_fraction)
-        specs += [EpisodeSpec(env_index, ep, ep in sub) for ep in range(cfg.episodes_per_env)]
-    return sorted(specs)
-
-
-def parse_env_indices(text: str, num_envs: int) -> tuple[int, ...]:
-    """ "all", "0,1,5", "0-9" or a mix like "0-3,7" -> sorted unique indices, checked against the split."""
-    if text.strip().lower() == "all":
-        return tuple(range(num_envs))
-    indices: set[int] = set()
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        lo, sep, hi = part.partition("-")
-        try:
-            first, last = (int(lo), int(hi)) if sep else (int(part), int(part))
-        except ValueError:
-            raise CollectError(
-                f"--env-indices: cannot parse {part!r} (use 'all', '0,1,5' or '0-9')"
-            ) from None
-        if first > last:
-            raise CollectError(f"--env-indices: empty range {part!r}")
-        indices.update(range(first, last + 1))
-    if not indices:
-        raise CollectError(f"--env-indices: no index in {text!r}")
-    bad = sorted(i for i in indices if not 0 <= i < num_envs)
-    if bad:
-        raise CollectError(f"--env-indices: {bad} outside the split's range 0-{num_envs - 1}")
-    return tuple(sorted(indices))
-
-
-# ----------------------------------------------------------------------------------------------------
-# Phase 1: roll out and stage episodes (runs in worker processes).
-
-_ENVS: dict[tuple[str, str, str, int, int, str], Any] = {}
-
-
-def make_env(task: str, split: str, robot: str, env_index: int, image_size: int, **kwargs: Any) -> Any:
-    """`gym.make` of one SCAN environment (imports gym_scan so the ids are registered)."""
-    import gymnasium as gym
-
-    import gym_scan  # noqa: F401  (registers the env ids)
-
-    return gym.make(
-        TASK_IDS[task], split=split, env_index=env_index, robot=robot, image_size=image_size, **kwargs
-    )
-
-
-def _cached_env(cfg: CollectConfig, env_index: int) -> Any:
-    """One env per (task, split, robot, env, size) per process: model compile and GL context cost ~1 s."""
-    key = (cfg.task, cfg.split, cfg.robot, env_index, cfg.image_size, cfg.obs_type)
-    if key not in _ENVS:
-        _ENVS[key] = make_env(
-            cfg.task, cfg.split, cfg.robot, env_index, cfg.image_size, obs_type=cfg.obs_type
-        )
-    return _ENVS[key]
-
-
-def random_cube_rgba(seed: int) -> tuple[float, float, float, float]:
-    """A cube colour drawn from an episode's seed: any hue, saturation and value in [0.5, 1]."""
-    rng = np.random.default_rng([seed, 7919])
-    h, s, v = rng.uniform(0.0, 1.0), rng.uniform(0.5, 1.0), rng.uniform(0.5, 1.0)
-    return (*(round(c, 4) for c in colorsys.hsv_to_rgb(h, s, v)), 1.0)
-
-
-def rollout(
-    env: Any,
-    seed: int,
-    suboptimal: bool,
-    action_noise: float = 0.0,
-    gripper_flip: float = 0.0,
-    cube_rgba: tuple[float, ...] | None = None,
-) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """One expert episode: per-frame (observation, expert action, stage in progress) and the final info.
-
-    With ``action_noise`` (std in metres) or ``gripper_flip`` (probability per step) the env executes a
-    perturbed action (seeded by ``seed``) and the expert continues from it (``ScriptedExpert.executed``);
-    ``cube_rgba`` paints the cube for this episode (the expert does not look at colours)."""
-    from gym_scan import ScriptedExpert, depth
-    from gym_scan.env import ACTION_HIGH, ACTION_LOW
-
-    obs, info = env.reset(seed=seed, options={"cube_rgba": cube_rgba} if cube_rgba else None)
-    expert = ScriptedExpert(env, suboptimal=suboptimal, seed=seed)
-    expert.reset()
-    noise_rng = np.random.default_rng([seed, 104729])
-    noisy = action_noise > 0 or gripper_flip > 0
-    images = "pixels" in obs
-    keys = ("front", "crop", "depth") * images + ("state", "env_state", "action", "stage")
-    frames: dict[str, list[np.ndarray]] = {k: [] for k in keys}
-    done = False
-    while not done:
-        action = np.asarray(expert.act(obs), dtype=np.float32)
-        if images:
-            frames["front"].append(obs["pixels"]["front"])
-            frames["crop"].append(obs["pixels"]["crop"])
-            frames["depth"].append(depth.encode_depth(obs["depth"])[..., 0])  # 3 equal channels: keep one
-        frames["state"].append(np.asarray(obs["agent_pos"], dtype=np.float32))
-        frames["env_state"].append(env.unwrapped.environment_state())
-        frames["action"].append(action)
-        frames["stage"].append(np.int64(info["stage"]))
-        if noisy:
-            executed = action.copy()
-            executed[:3] += noise_rng.normal(0.0, action_noise, 3) if action_noise > 0 else 0.0
-            if noise_rng.random() < gripper_flip:
-                executed[3] = 1.0 - executed[3]
-            action = np.clip(executed, ACTION_LOW, ACTION_HIGH).astype(np.float32)
-            expert.executed(action)
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-    return {k: np.stack(v) for k, v in frames.items()}, info
-
-
-def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write a compressed npz so that `path` either does not exist or is complete (survives kill -9)."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with tmp.open("wb") as f:
-        np.savez_compressed(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
-    """Roll out until the expert succeeds (each failure retries with the next seed) and stage the episode."""
-    env = _cached_env(cfg, spec.env_index)
-    start = time.perf_counter()
-    for retry in range(cfg.max_retries + 1):
-        seed = episode_seed(cfg.seed, spec.env_index, spec.episode, retry)
-        rgba = random_cube_rgba(seed) if cfg.cube_colours == "random" else None
-        frames, info = rollout(env, seed, spec.suboptimal, cfg.action_noise, cfg.gripper_flip, rgba)
-        if info["is_success"]:
-            break
-    else:
-        raise CollectError(
-            f"expert failed {cfg.max_retries + 1} times in a row on {cfg.task}/{cfg.split}/{spec.env_index} "
-            f"({cfg.robot}, episode {spec.episode}); raise --max-retries or fix the expert"
-        )
-    meta = {
-        "task_name": cfg.task,
-        "robot": cfg.robot,
-        "split": cfg.split,
-        "env_id": info["env_id"],
-        "env_index": spec.env_index,
-        "episode": spec.episode,
-        "seed": seed,
-        "retries": retry,
-        "suboptimal": spec.suboptimal,
-        "action_noise": cfg.action_noise,
-        "gripper_flip": cfg.gripper_flip,
-        "cube_rgba": rgba,  # None: the split's colour
-        "length": int(len(frames["action"])),
-        "task": env.unwrapped.task_description,
-        "env_state_names": env.unwrapped.environment_state_names,
-        "num_stages": int(info["num_stages"]),
-        "fps": int(env.metadata["render_fps"]),
-        "rollout_s": round(time.perf_counter() - start, 3),
-    }
-    _atomic_savez(cfg.staging / f"{spec.name}.npz", {**frames, "meta": np.array(json.dumps(meta))})
-    return meta
-
-
-def _worker_init(parent_pid: int) -> None:
-    # Ctrl-C reaches the whole process group; only the parent handles it (stops the pool, says how to resume).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    # A pool worker whose parent got kill -9 would otherwise wait for tasks forever, holding its memory.
-    def exit_when_orphaned() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=exit_when_orphaned, daemon=True).start()
-
-
-def _stage_job(job: tuple[CollectConfig, EpisodeSpec]) -> dict[str, Any]:
-    return stage_episode(*job)
-
-
-def iter_staged(cfg: CollectConfig, specs: list[EpisodeSpec]) -> Iterator[EpisodeSpec]:
-    """Yield `specs` in order, each once its episode is staged, rolling out the missing ones meanwhile.
-
-    With several workers the pool runs ahead of the consumer (`imap` keeps the order), so the dataset writer
-    in this process overlaps with the rollouts. Closing the generator (an error or Ctrl-C in the consumer)
-    terminates the pool; finished episodes stay staged.
-    """
-    pending = [s for s in specs if not (cfg.staging / f"{s.name}.npz").exists()]
-    if len(pending) < len(specs):
-        logger.info("resuming: %d of %d episodes already staged", len(specs) - len(pending), len(specs))
-    todo = set(pending)
-    if cfg.workers <= 1 or len(pending) <= 1:
-        for spec in specs:
-            if spec in todo:
-                stage_episode(cfg, spec)
-            yield spec
-        return
-    # spawn: MuJoCo GL contexts must not cross a fork (fork hangs at reset() under EGL).
-    with mp.get_context("spawn").Pool(
-        min(cfg.workers, len(pending)), initializer=_worker_init, initargs=(os.getpid(),)
-    ) as pool:
-        results = pool.imap(_stage_job, [(cfg, s) for s in pending])
-        for spec in specs:
-            if spec in todo:
-                next(results)
-            yield spec
-
-
-# ----------------------------------------------------------------------------------------------------
-# Phase 2: write the LeRobotDataset from the staged episodes (in this process, overlapping phase 1).
-
-
-def _load_staged(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    with np.load(path) as z:
-        arrays = {k: z[k] for k in z.files if k != "meta"}
-        meta = json.loads(str(z["meta"]))
-    return arrays, meta
 
 
 def _dir_bytes(path: Path) -> int:
@@ -419,60 +102,6 @@ def _summary(
     }
 
 
-def write_dataset(cfg: CollectConfig, specs: Iterable[EpisodeSpec], out: Path, started: float) -> None:
-    """Write staged episodes, in `specs` order, as a finalized LeRobotDataset at `out` + SCAN metadata."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    if out.exists():
-        shutil.rmtree(out)  # left by an interrupted write; staging is the source of truth
-    ds = None
-    metas = []
-    label_episodes = []
-    total = len(cfg.env_indices) * cfg.episodes_per_env
-    bar = tqdm(specs, total=total, desc=f"collect {cfg.task}/{cfg.split}/{cfg.robot}", unit="demo")
-    for episode_index, spec in enumerate(bar):
-        arrays, meta = _load_staged(cfg.staging / f"{spec.name}.npz")
-        if ds is None:
-            images = cfg.obs_type != "state"
-            ds = LeRobotDataset.create(
-                cfg.repo_id,
-                fps=meta["fps"],
-                features=make_features(cfg.image_size, cfg.video, meta["env_state_names"], images),
-                root=out,
-                robot_type=cfg.robot,
-                use_videos=cfg.video,
-                image_writer_threads=0 if cfg.video else 2,
-            )
-        if images:
-            depth_rgb = np.repeat(arrays["depth"][..., None], 3, axis=-1)
-        for t in range(meta["length"]):
-            frame = {
-                STATE_KEY: arrays["state"][t],
-                ENV_STATE_KEY: arrays["env_state"][t],
-                ACTION_KEY: arrays["action"][t],
-                STAGE_KEY: arrays["stage"][t : t + 1],
-                "task": meta["task"],
-            }
-            if images:
-                frame |= {FRONT_KEY: arrays["front"][t], CROP_KEY: arrays["crop"][t], DEPTH_KEY: depth_rgb[t]}
-            ds.add_frame(frame)
-        ds.save_episode(parallel_encoding=False)
-        metas.append({**meta, "episode_index": episode_index})
-        label_episodes.append((arrays["state"], arrays["env_state"], arrays["action"]))
-    ds.finalize()
-    dropped = ("rollout_s", "fps", "env_state_names")
-    write_episode_metadata(out, [{k: v for k, v in m.items() if k not in dropped} for m in metas])
-    labels = label_check(label_episodes, metas[0]["env_state_names"])
-    logger.info("label check (share of states at a change point carrying the new command): %s",
-                format_check(labels))  # fmt: skip
-    summary = _summary(cfg, metas, _dir_bytes(out), time.perf_counter() - started, metas[0]["fps"], labels)
-    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
-
-
-# ----------------------------------------------------------------------------------------------------
-# Orchestration.
-
-
 # Arguments added later, with the value that datasets written before them were collected with.
 LATER_ARGS = {
     "action_noise": 0.0,
@@ -516,7 +145,11 @@ def collect(cfg: CollectConfig) -> Path:
 
     out = staging / "dataset"
     with contextlib.closing(iter_staged(cfg, plan_episodes(cfg))) as staged, embed_only_where_needed():
-        write_dataset(cfg, staged, out, started)
+        metas, labels = write_dataset(cfg, staged, out)
+    logger.info("label check (share of states at a change point carrying the new command): %s",
+                format_check(labels))  # fmt: skip
+    summary = _summary(cfg, metas, _dir_bytes(out), time.perf_counter() - started, metas[0]["fps"], labels)
+    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")  # marks the dataset complete
     os.replace(out, cfg.root)
     shutil.rmtree(staging)
     return cfg.root

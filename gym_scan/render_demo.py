@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from gym_scan.collect import ROBOTS, SPLITS, TASK_IDS, make_env
+from gym_scan.collect_plan import ROBOTS, SPLITS, TASK_IDS
+from gym_scan.staging import make_env
 
 
 def rollout_frames(

@@ -20,7 +20,7 @@ import torch
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from gym_scan import collect  # noqa: E402
+from gym_scan import collect, collect_plan, staging  # noqa: E402
 from gym_scan.dataset import (  # noqa: E402
     CROP_KEY,
     DEPTH_KEY,
@@ -84,7 +84,7 @@ def test_tasks_metadata_and_stages(datasets: dict[str, Path]) -> None:
     assert [(r["env_index"], r["episode"]) for r in records] == [(0, 0), (0, 1), (1, 0), (1, 1)]
     descriptions = {}
     for env_index in (0, 1):
-        env = collect.make_env("pp", "base", "panda", env_index, SIZE)
+        env = staging.make_env("pp", "base", "panda", env_index, SIZE)
         descriptions[env_index] = env.unwrapped.task_description
         env.close()
     episodes = ds.meta.episodes
@@ -127,7 +127,7 @@ def test_random_cube_colours_change_the_look_not_the_playouts(
     assert _collect(root, "panda", "--env-indices", "0", "--cube-colours", "random") == 0
     ours, plain = read_episode_metadata(root), read_episode_metadata(datasets["panda"])[:2]
     colours = [tuple(r["cube_rgba"]) for r in ours]
-    assert colours == [collect.random_cube_rgba(r["seed"]) for r in ours] and colours[0] != colours[1]
+    assert colours == [staging.random_cube_rgba(r["seed"]) for r in ours] and colours[0] != colours[1]
     assert [r["task"] for r in ours] == [r["task"] for r in plain]
     assert all(r["cube_rgba"] is None for r in plain)
     painted, reference = _load(root), _load(datasets["panda"])
@@ -149,7 +149,7 @@ def _wait_for_staged(staging: Path, proc: subprocess.Popen, timeout: float = 120
 
 def test_resume_after_kill_matches_uninterrupted_run(datasets: dict[str, Path], tmp_path: Path) -> None:
     root = tmp_path / "resumed"
-    staging = root.with_name(root.name + collect.STAGING_SUFFIX)
+    staging = root.with_name(root.name + collect_plan.STAGING_SUFFIX)
     cmd = [sys.executable, "-m", "gym_scan.collect", *ARGS, "--robot", "panda", "--root", str(root),
            "--workers", "2"]  # fmt: skip
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -177,15 +177,15 @@ def test_resume_after_kill_matches_uninterrupted_run(datasets: dict[str, Path], 
 
 
 def test_parse_env_indices() -> None:
-    assert collect.parse_env_indices("0-3,7", 10) == (0, 1, 2, 3, 7)
-    assert collect.parse_env_indices("all", 3) == (0, 1, 2)
-    with pytest.raises(collect.CollectError, match="outside"):
-        collect.parse_env_indices("5", 3)
+    assert collect_plan.parse_env_indices("0-3,7", 10) == (0, 1, 2, 3, 7)
+    assert collect_plan.parse_env_indices("all", 3) == (0, 1, 2)
+    with pytest.raises(collect_plan.CollectError, match="outside"):
+        collect_plan.parse_env_indices("5", 3)
 
 
 def test_suboptimal_episodes_are_deterministic() -> None:
-    picks = collect.suboptimal_episodes(0, 4, 40, 0.25)
-    assert len(picks) == 10 and picks == collect.suboptimal_episodes(0, 4, 40, 0.25)
+    picks = collect_plan.suboptimal_episodes(0, 4, 40, 0.25)
+    assert len(picks) == 10 and picks == collect_plan.suboptimal_episodes(0, 4, 40, 0.25)
 
 
 def test_video_storage_decodes_with_both_backends_and_matches_images(

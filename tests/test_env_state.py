@@ -10,9 +10,9 @@ from gymnasium.utils.env_checker import check_env
 
 import gym_scan
 from gym_scan.bowls import ENVIRONMENTS, reverse_environment
-from gym_scan.collect import make_env, rollout
 from gym_scan.env import OBS_TYPES, ScanEnv
 from gym_scan.labels import label_check
+from gym_scan.staging import make_env, rollout
 from gym_scan.state import environment_state_names
 
 

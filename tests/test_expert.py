@@ -58,7 +58,7 @@ def test_suboptimal_expert_succeeds_and_takes_longer() -> None:
 
 def test_noise_injected_rollout_succeeds_and_is_seeded() -> None:
     """DART collection: perturbed execution, the expert's own action recorded, deterministic per seed."""
-    from gym_scan.collect import rollout as collect_rollout
+    from gym_scan.staging import rollout as collect_rollout
 
     env = gym.make("ScanPickPlace-v0", render_obs=False)
     clean, clean_info = collect_rollout(env, 3, False)

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from gym_scan.bowls import ENVIRONMENTS, get_environment, reverse_environment
-from gym_scan.collect import parse_env_indices
+from gym_scan.collect_plan import parse_env_indices
 from gym_scan.scenes import SCENE_MODES
 from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 from lerobot_scan.protocol.provenance import result_provenance

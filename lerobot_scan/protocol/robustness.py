@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from gym_scan.bowls import ENVIRONMENTS
-from gym_scan.collect import CollectError, parse_env_indices
+from gym_scan.collect_plan import CollectError, parse_env_indices
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun, console_script, env_obs_type
 from lerobot_scan.protocol.preflight import check_checkpoint
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic

@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from gym_scan.bowls import ENVIRONMENTS, reverse_environment
-from gym_scan.collect import TASK_IDS
+from gym_scan.collect_plan import TASK_IDS
 from gym_scan.tasks import get_task
 
 TASK_OF_GYM_ID = {gym_id: task for task, gym_id in TASK_IDS.items()}
