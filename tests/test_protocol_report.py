@@ -104,8 +104,8 @@ def test_scan_table_reads_a_results_folder(tmp_path: Path) -> None:
 
 def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> None:
     """A results.json lands in its cell by its fields wherever it sits; base-env runs, cube-colour
-    diagnostics and a K that is no column of Table 1 are no cell (nor an empty row); of two runs of one
-    cell with as many trials, the pair-keyed one wins; tracks get their own rows."""
+    diagnostics, an ablation and a K that is no column of Table 1 are no cell (nor an empty row); of two
+    runs of one cell with as many trials, the pair-keyed one wins; tracks get their own rows."""
     from lerobot_scan.protocol.table import SETTINGS, collect_rows
 
     committed = Path(__file__).resolve().parent.parent / "results" / "state_track" / "pp" / "test_scan_ur5e"
@@ -121,6 +121,7 @@ def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> 
     put("elsewhere/d", demo_robot="panda")  # UR5e-trained, tested with Panda demos
     put("elsewhere/e", demo_robot="panda", train_demo_robot="panda", cube_rgba=[1, 0, 0, 1])  # a diagnostic
     put("elsewhere/f", obs_type="images", demo_robot="panda", shots={"4": results["shots"]["5"]})  # no column
+    put("elsewhere/g", demo_robot="panda", train_demo_robot="panda", ablations=["inverse_model"])  # Table 5
     rows = {(r["track"], r["setting"], r["method"]): r for r in collect_rows(tmp_path)}
     assert set(rows) == {
         ("state", "differ", "scan"),
@@ -204,6 +205,9 @@ def test_provenance_tells_a_continuation_from_the_papers_fine_tuning(tmp_path, s
     write_json_atomic(ckpt / "train_config.json", train)  # a resumed run
     resumed = checkpoint_provenance(ckpt)
     assert resumed["init_from"] is None and resumed["fine_tuned"] is False
+    assert resumed["ablations"] == []  # the full model
+    write_json_atomic(ckpt / "config.json", {"type": "scan", "inverse_model": False})
+    assert checkpoint_provenance(ckpt)["ablations"] == ["inverse_model"]
 
 
 def test_exported_provenance_names_no_training_machine_folder():

@@ -26,13 +26,16 @@ FIELDS = (
     "train_dataset",
     "fine_tuned",
 )
+# Components of the paper's model a config can leave out (supplementary Table 5; the PE_1D ablation).
+ABLATION_SWITCHES = ("inverse_model", "visual_self_attention", "positional_encoding")
 _ROBOT = re.compile(r"(ur5e|panda)")
 _STEP = re.compile(r"checkpoints/(\d+)/pretrained_model/?$")
 
 
 def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
     """Policy type, observation type, step, whether its weights evaluate as an EMA (``ema``), training
-    dataset, robot of the demos it was trained on, the policy its training started from (``init_from``,
+    dataset, robot of the demos it was trained on, the paper's components it was built without
+    (``ablations``, empty for the full model), the policy its training started from (``init_from``,
     None for a fresh or resumed run) and whether it was fine-tuned in the paper's sense (started from another
     policy and trained on the *novel* environments' data), of a pretrained_model folder (None where the
     folder does not say). A run continued from another on base data (e.g. with new augmentation) has
@@ -63,6 +66,7 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
         "ema": float(config.get("ema_decay") or 0) > 0,
         "train_dataset": train_dataset,
         "fine_tuned": fine_tuned,
+        "ablations": [name for name in ABLATION_SWITCHES if config.get(name) is False],
         "init_from": init_from,
     }
 
@@ -102,6 +106,7 @@ def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool)
     exported = (Path(policy_path) / PROVENANCE_FILE).is_file()
     return {
         **{key: ckpt.get(key) for key in (*FIELDS, "init_from")},
+        "ablations": ckpt.get("ablations") or [],  # exports from before the field: the full model
         "demo_robot": demo_robot(demo_root),
         "ema": ckpt["ema"] and (exported or not trained_weights),
     }

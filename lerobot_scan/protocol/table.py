@@ -5,12 +5,13 @@ Reads every ``results.json`` under the given folders and places it by its proven
 method (``policy_type``), setting (the robots of the training and the test demos: Panda and Panda = same
 expert, UR5e and UR5e = different expert, UR5e-trained tested with Panda demos = neither, its own row; "EMA"
 where the weights' average was evaluated, "fine-tuned" where the policy was), K and the swap control. Only
-meta-tests on novel environments count (not the cube-colour diagnostics of `scan-fewshot-eval
---cube-rgba`). Where several runs fill one cell, the cell takes the one with the most trials, then one on
-pair-keyed scenes, then one whose checkpoint step is known (a ``checkpoints/last`` run's is not), then the
-first path. Writes ``table1.md`` and ``table1.json`` (into the first folder, or ``--out``): success mean ±
-std over environments for K = 1 and 5, the swapped-demos control, the success by target slot and each cell's
-trials and scene keying. Missing runs are left blank, so the table can be built while evaluations are still
+meta-tests on novel environments of the full model count (not the cube-colour diagnostics of
+`scan-fewshot-eval --cube-rgba`, nor a result whose ``ablations`` names a component left out: Table 5).
+Where several runs fill one cell, the cell takes the one with the most trials, then one on pair-keyed
+scenes, then one whose checkpoint step is known (a ``checkpoints/last`` run's is not), then the first path.
+Writes ``table1.md`` and ``table1.json`` (into the first folder, or ``--out``): success mean ± std over
+environments for K = 1 and 5, the swapped-demos control, the success by target slot and each cell's trials
+and scene keying. Missing runs are left blank, so the table can be built while evaluations are still
 running.
 
     scan-table results/state_track
@@ -70,7 +71,7 @@ def _results(roots: Iterable[Path]) -> Iterable[tuple[Path, dict[str, Any]]]:
         for path in sorted(Path(root).rglob("results.json")):
             results = json.loads(path.read_text())
             meta_test = results.get("split") == "novel" and results.get("cube_rgba") is None  # no diagnostic
-            if meta_test and results.get("policy_type") in TYPES:
+            if meta_test and results.get("policy_type") in TYPES and not results.get("ablations"):
                 yield path.parent, results
 
 
