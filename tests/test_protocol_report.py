@@ -133,6 +133,35 @@ def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> 
     assert rows[("state", "differ", "scan")]["paper"] and not rows[("state", SETTINGS[2], "scan")]["paper"]
 
 
+def test_scan_table_writes_table5_beside_table1_when_ablations_were_run(tmp_path: Path) -> None:
+    """Ablations are no Table 1 cell but Table 5's rows, each with the paper's figure, the full model's
+    row beside them; a swapped-demos run and another track without ablations make no row."""
+    from lerobot_scan.protocol.table import main
+
+    committed = Path(__file__).resolve().parent.parent / "results" / "state_track" / "pp" / "test_scan_ur5e"
+    results = json.loads((committed / "results.json").read_text())
+    no_sa = {"obs_type": "images", "ablations": ["visual_self_attention"]}
+    for folder, fields in {
+        "full": {"obs_type": "images"},
+        "no_inv": {"obs_type": "images", "ablations": ["inverse_model"]},
+        "no_sa": no_sa,
+        "no_sa_swapped": {**no_sa, "swapped_demos": True},
+        "state": {},
+    }.items():
+        write_json_atomic(tmp_path / folder / "results.json", {**results, **fields})
+    assert main([str(tmp_path)]) == 0
+    table1 = json.loads((tmp_path / "table1.json").read_text())["rows"]
+    assert {r["track"] for r in table1} == {"images", "state"}
+    assert all(not cell["run"].endswith(("no_inv", "no_sa")) for r in table1 for cell in r["cells"].values())
+    rows = json.loads((tmp_path / "table5.json").read_text())["rows"]
+    assert [(r["track"], r["without"], r["paper"]) for r in rows] == [
+        ("images", [], "65.27 ± 13.74"),
+        ("images", ["inverse_model"], "31.96 ± 17.87"),
+        ("images", ["visual_self_attention"], "12.41 ± 13.98"),
+    ]
+    assert rows[2]["cell"]["run"].endswith("no_sa") and "12.41" in (tmp_path / "table5.md").read_text()
+
+
 def test_chosen_checkpoint_refuses_a_selection_that_skipped_a_checkpoint(tmp_path: Path) -> None:
     """best.json names the steps it chose among; a checkpoint finished after it (or an interrupted selection,
     which writes none) must not pass for a choice (the layout lerobot-train writes)."""

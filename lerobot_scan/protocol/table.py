@@ -12,7 +12,8 @@ scenes, then one whose checkpoint step is known (a ``checkpoints/last`` run's is
 Writes ``table1.md`` and ``table1.json`` (into the first folder, or ``--out``): success mean ± std over
 environments for K = 1 and 5, the swapped-demos control, the success by target slot and each cell's trials
 and scene keying. Missing runs are left blank, so the table can be built while evaluations are still
-running.
+running. Where ablations were meta-tested, ``table5.md``/``.json`` is the supplementary Table 5 beside them:
+SCAN on PP, different expert, K = 5, by the components left out, the full model's row included.
 
     scan-table results/state_track
     scan-table results/state_track results/image_track/shipped_pair_scenes results/perception --out results
@@ -62,17 +63,42 @@ def setting(results: dict[str, Any]) -> str | None:
     return base + ema + (", fine-tuned" if results.get("fine_tuned") else "")
 
 
+# Supplementary Table 5 (SCAN, PP, different expert, K = 5), by the components left out (provenance names).
+PAPER_TABLE5 = {
+    (): "65.27 ± 13.74",
+    ("visual_self_attention",): "12.41 ± 13.98",
+    ("inverse_model",): "31.96 ± 17.87",
+}
+COMPONENTS = {"inverse_model": "inverse model", "visual_self_attention": "self-attention",
+              "positional_encoding": "PE_1D"}  # fmt: skip
+
+
 def _preference(cell: dict[str, Any]) -> tuple:
     return (cell["n_episodes"], cell["scenes"] == "pair", cell["checkpoint_step"] is not None)
 
 
-def _results(roots: Iterable[Path]) -> Iterable[tuple[Path, dict[str, Any]]]:
+def _results(roots: Iterable[Path], ablated: bool = False) -> Iterable[tuple[Path, dict[str, Any]]]:
+    """Meta-tests on novel environments under ``roots``: of the full model, or also ablations."""
     for root in roots:
         for path in sorted(Path(root).rglob("results.json")):
             results = json.loads(path.read_text())
             meta_test = results.get("split") == "novel" and results.get("cube_rgba") is None  # no diagnostic
-            if meta_test and results.get("policy_type") in TYPES and not results.get("ablations"):
+            if (
+                meta_test
+                and results.get("policy_type") in TYPES
+                and (ablated or not results.get("ablations"))
+            ):
                 yield path.parent, results
+
+
+def _make_cell(summary: dict[str, Any], results: dict[str, Any], run: Path) -> dict[str, Any]:
+    return {
+        **{k: summary[k] for k in ("success_mean", "success_std", "n_envs", "n_episodes")},
+        "by_slot": summary.get("success_by_slot"),
+        "scenes": results.get("scenes", "shared"),  # runs before the pair keying recorded none
+        "checkpoint_step": results.get("checkpoint_step"),
+        "run": str(run),
+    }
 
 
 def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
@@ -89,13 +115,7 @@ def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
             if shots not in SHOTS:  # e.g. a K = 4 diagnostic: no column of Table 1, and no empty row
                 continue
             row = rows.setdefault(key, {"track": track, "setting": where, "method": key[2], "cells": {}})
-            cell = {
-                **{k: summary[k] for k in ("success_mean", "success_std", "n_envs", "n_episodes")},
-                "by_slot": summary.get("success_by_slot"),
-                "scenes": results.get("scenes", "shared"),  # runs before the pair keying recorded none
-                "checkpoint_step": results.get("checkpoint_step"),
-                "run": str(run),
-            }
+            cell = _make_cell(summary, results, run)
             name = f"{task}_k{shots}{swapped}"
             if name not in row["cells"] or _preference(cell) > _preference(row["cells"][name]):
                 row["cells"][name] = cell
@@ -104,6 +124,35 @@ def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
     for row in ordered:
         row["paper"] = PAPER.get((row["setting"].removesuffix(", EMA"), row["method"]))
     return ordered
+
+
+def ablation_rows(roots: Iterable[Path]) -> list[dict[str, Any]]:
+    """Supplementary Table 5: SCAN on PP, different expert (with or without the EMA), K = 5, not swapped,
+    one row per (track, components left out), in the tracks where any ablation was meta-tested."""
+    rows: dict[tuple[str, tuple[str, ...]], dict[str, Any]] = {}
+    for run, results in _results(roots, ablated=True):
+        where, summary = setting(results) or "", results.get("shots", {}).get("5")
+        if (results["policy_type"] != "scan" or TASKS.get(results["task"]) != "pp" or summary is None
+                or results.get("swapped_demos") or where.removesuffix(", EMA") != "differ"):  # fmt: skip
+            continue
+        key = (results.get("obs_type"), tuple(sorted(results.get("ablations") or [])))
+        cell = _make_cell(summary, results, run)
+        if key not in rows or _preference(cell) > _preference(rows[key]):
+            rows[key] = cell
+    tracks = {track for track, left_out in rows if left_out}
+    keys = sorted((k for k in rows if k[0] in tracks), key=lambda k: (k[0], len(k[1]), k[1]))
+    return [{"track": t, "without": list(left_out), "cell": rows[(t, left_out)],
+             "paper": PAPER_TABLE5.get(left_out)} for t, left_out in keys]  # fmt: skip
+
+
+def table5_markdown(rows: list[dict[str, Any]]) -> str:
+    head = " | ".join(COMPONENTS.values())
+    lines = [f"| track | {head} | SCAN, PP 5-shot, different expert | paper |",
+             "|---|" + "---|" * len(COMPONENTS) + "---|---|"]  # fmt: skip
+    for row in rows:
+        marks = " | ".join("" if c in row["without"] else "✓" for c in COMPONENTS)
+        lines.append(f"| {row['track']} | {marks} | {_cell(row['cell'])} | {row['paper'] or ''} |")
+    return "\n".join(lines) + "\n\n✓: the component is in the model (supplementary Table 5; PE_1D is ours).\n"
 
 
 def _row_order() -> Iterable[tuple[str, str, str]]:
@@ -167,6 +216,11 @@ def main(argv: list[str] | None = None) -> int:
     write_json_atomic(out / "table1.json", {"rows": rows})
     (out / "table1.md").write_text(markdown(rows))
     print(markdown(rows))
+    table5 = ablation_rows(args.results_dirs)
+    if table5:
+        write_json_atomic(out / "table5.json", {"rows": table5})
+        (out / "table5.md").write_text(table5_markdown(table5))
+        print(table5_markdown(table5))
     return 0
 
 
