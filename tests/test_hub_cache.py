@@ -1,7 +1,7 @@
 """Hub-style loading as users do it, offline: the shipped state-track checkpoint laid out in a Hugging Face
 cache (``$HF_HOME/hub/models--<org>--<name>/snapshots/<rev>/``) loads by repo id with
 ``ScanPolicy.from_pretrained`` and with ``lerobot-eval --policy.path=<org>/<name>``; every shipped folder
-loads without training paths, the shipped image BC grasps and the shipped image SCAN reads its demos."""
+loads without training paths, the shipped image BC grasps and the shipped image SCANs read their demos."""
 
 from __future__ import annotations
 
@@ -17,9 +17,13 @@ import pytest
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
 REPO_ID = "scan-lerobot/scan_pp_state"
 REVISION = "0123456789abcdef0123456789abcdef01234567"
-# A novel environment with a rear-slot target (the harder slot), and its reverse environment (same bowls,
-# other target), whose demos make the swap control.
-IMAGE_SCAN_ENV, IMAGE_SCAN_REVERSE = 14, 1
+# Per shipped image SCAN: its task (collector's name, env id), a novel environment with a rear-slot target
+# and that environment's reverse (same bowls, other target), whose demos make the swap control (PPP: a pair
+# it succeeds on in both orders, results/image_track/ppp_task_ema/test_ur5e/success_by_bowl.json).
+IMAGE_SCANS = {
+    "scan_pp_image": ("pp", "ScanPickPlace-v0", 14, 1),
+    "scan_ppp_image": ("ppp", "ScanPickPlacePush-v0", 29, 10),
+}
 
 
 def make_hub_cache(folder: Path, repo_id: str, hf_home: Path) -> Path:
@@ -117,33 +121,36 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
     assert overall["n_episodes"] == 4 and overall["pc_success"] == 100.0
 
 
-def test_shipped_image_scan_reads_its_demos_in_lerobot_eval(tmp_path: Path) -> None:
-    """`checkpoints/scan_pp_image` (images only, results/image_track/random_cubes) succeeds on a novel
-    environment it never saw from 5 fresh UR5e image demos, and fails when the demos are its reverse
-    environment's (same scene, other bowl): it reads them. The real `scan-fewshot-eval` and `lerobot-eval`."""
+@pytest.mark.parametrize("name", sorted(IMAGE_SCANS))
+def test_shipped_image_scan_reads_its_demos_in_lerobot_eval(name: str, tmp_path: Path) -> None:
+    """`checkpoints/scan_pp_image` and `scan_ppp_image` (images only, results/image_track/) succeed on a
+    novel environment they never saw from 5 fresh UR5e image demos, and fail when the demos are the
+    reverse environment's (same scene, other bowl): they read them. The real `scan-fewshot-eval` and
+    `lerobot-eval`."""
     from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
 
-    folder = SHIPPED.parent / "scan_pp_image"
+    task, gym_id, env_index, reverse = IMAGE_SCANS[name]
+    folder = SHIPPED.parent / name
     policy = ScanPolicy.from_pretrained(folder)
     assert policy.config.obs_type == "images" and policy.config.demo_root is None
     assert "/work/" not in (folder / "config.json").read_text()
     bin_dir, env = Path(sys.executable).parent, {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     demos = tmp_path / "demos"
-    subprocess.run([str(bin_dir / "gym-scan-collect"), "--task", "pp", "--split", "novel", "--robot", "ur5e",
-                    "--env-indices", f"{IMAGE_SCAN_ENV},{IMAGE_SCAN_REVERSE}", "--episodes-per-env", "5",
-                    "--seed", "100", "--workers", "1", "--root", str(demos)],
+    subprocess.run([str(bin_dir / "gym-scan-collect"), "--task", task, "--split", "novel", "--robot", "ur5e",
+                    "--env-indices", f"{env_index},{reverse}", "--episodes-per-env", "5", "--seed", "100",
+                    "--workers", "1", "--root", str(demos)],
                    check=True, env=env, capture_output=True)  # fmt: skip
     successes, picks = {}, {}
     for swap in (False, True):
         out = tmp_path / f"eval_swap{int(swap)}"
-        subprocess.run([str(bin_dir / "scan-fewshot-eval"), "--policy-path", str(folder),
-                        "--demo-root", str(demos), "--shots", "5", "--env-indices", str(IMAGE_SCAN_ENV),
+        subprocess.run([str(bin_dir / "scan-fewshot-eval"), "--policy-path", str(folder), "--task", gym_id,
+                        "--demo-root", str(demos), "--shots", "5", "--env-indices", str(env_index),
                         "--episodes-per-env", "2", "--batch-size", "2", "--render-size", "32",
                         "--output-dir", str(out),
                         *(["--swap-demos"] if swap else [])],
                        check=True, env=env, capture_output=True)  # fmt: skip
         summary = json.loads((out / "results.json").read_text())["shots"]["5"]
         successes[swap], picks[swap] = summary["success_mean"], summary["stage_success_mean"][0]
-    # Two trials of the meta-test's scenes (keyed on the bowl pair): the right demos place the cube in at
-    # least one (the checkpoint succeeds ~85 % of the time), the reverse's never, though it still picks.
+    # Two trials of the meta-test's scenes (keyed on the bowl pair): the right demos complete the task in at
+    # least one, the reverse's never, though the policy still picks the cube.
     assert successes[False] >= 0.5 and successes[True] == 0.0 and picks[True] >= 0.5, (successes, picks)
