@@ -218,7 +218,7 @@ class ScanEnv(gym.Env):
         self.observation_space = spaces.Dict(obs)
         self.environment: Environment = get_environment(split, env_index or 0)
         self._renderer: OffscreenRenderer | None = None
-        # (time, qpos, front RGB) of the last observation: render() at the observation's size reuses it.
+        # (time, qpos, front RGB) of the last frame rendered (observation or render()): render() reuses it.
         self._last_front: tuple[float, np.ndarray, np.ndarray] | None = None
         self._load(self.environment)
         self._completed = 0
@@ -277,6 +277,7 @@ class ScanEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
         super().reset(seed=seed)
+        self._last_front = None  # a new cube colour can come with the same positions
         index = (options or {}).get("env_index", self.env_index)
         if index is None:
             index = int(self.np_random.integers(len(ENVIRONMENTS[self.split])))
@@ -356,6 +357,9 @@ class ScanEnv(gym.Env):
             if time == self.data.time and np.array_equal(qpos, self.data.qpos):
                 return front.copy()
         rgb, _ = self.renderer.render(self.data, self._front_cam, self.render_size)
+        # A sub-env frozen after its episode ended (LeRobot's FreezeAfterEpisodeEnd) is rendered again at
+        # every step of its batch; the state track has no observation frame to reuse, so keep this one.
+        self._last_front = (self.data.time, self.data.qpos.copy(), rgb.copy())
         return rgb
 
     def close(self) -> None:

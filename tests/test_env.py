@@ -169,6 +169,21 @@ def test_render_at_the_image_size_is_the_front_observation_of_the_same_state() -
     assert np.array_equal(env.render(), fresh) and not np.array_equal(fresh, obs["pixels"]["front"])
 
 
+def test_state_track_render_reuses_its_frame_until_the_scene_changes() -> None:
+    # A frozen sub-env is rendered at every step of its batch: the same state must not render again.
+    env = gym.make("ScanPickPlace-v0", obs_type="state", render_mode="rgb_array", render_size=32)
+    scan = env.unwrapped
+    env.reset(seed=3)
+    first = env.render()
+    calls = []
+    render = scan.renderer.render
+    scan.renderer.render = lambda *a, **k: calls.append(1) or render(*a, **k)
+    assert np.array_equal(env.render(), first) and not calls
+    env.reset(seed=3, options={"cube_rgba": (0.1, 0.2, 0.9, 1.0)})  # same positions, a blue cube
+    assert not np.array_equal(env.render(), first) and len(calls) == 1
+    env.close()
+
+
 @pytest.mark.parametrize("context", ["forkserver", "spawn"])
 def test_async_vector_env_renders_in_workers(context: str) -> None:
     envs = gym.vector.AsyncVectorEnv(
