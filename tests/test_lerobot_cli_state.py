@@ -8,6 +8,8 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 import torch
 from cli_run import BIN, ENV, run
@@ -152,3 +154,48 @@ def test_lerobot_train_batches_one_task_when_asked(collected_state, tmp_path):
                "--batch_size=2", "--num_workers=0",
                f"--output_dir={tmp_path / 'train'}"], cwd=tmp_path)  # fmt: skip
     assert float(out.split(" tasks:")[1].split()[0]) == 1.0
+
+
+def test_finetune_eval_tunes_a_copy_per_env_on_the_demos_it_is_tested_with(collected_state, tmp_path):
+    """`scan-finetune-eval`: per environment, the K demos the meta-test conditions on become a dataset of
+    their own (with the start policy's statistics), `lerobot-train` fine-tunes the EMA-baked start on them,
+    `lerobot-eval` tests that copy; the results carry `fine_tuned`."""
+    from safetensors.torch import load_file as load_weights
+
+    from lerobot_scan.protocol.finetune import eval_demo_episodes, policy_stats
+
+    train_dir = tmp_path / "train"
+    run([str(BIN / "lerobot-train"), "--dataset.repo_id=local/state", f"--dataset.root={collected_state}",
+         "--policy.type=scan", "--policy.obs_type=state", "--policy.device=cpu", "--policy.ema_decay=0.9",
+         "--policy.push_to_hub=false", "--policy.n_demos=2", "--steps=2", "--save_freq=2", "--batch_size=2",
+         "--num_workers=0", f"--output_dir={train_dir}"], cwd=tmp_path)  # fmt: skip
+    ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"
+    out_dir = tmp_path / "finetuned"
+    run([str(BIN / "scan-finetune-eval"), f"--policy-path={ckpt}", f"--demo-root={collected_state}",
+         "--shots", "2", "--env-indices=0,7", "--episodes-per-env=1", "--max-episode-steps=3", "--steps=3",
+         "--train-batch-size=2", "--batch-size=1", "--workers=2", "--keep-checkpoints",
+         f"--output-dir={out_dir}"], cwd=tmp_path)  # fmt: skip
+    results = json.loads((out_dir / "results.json").read_text())
+    assert results["fine_tuned"] and results["fine_tune"]["steps"] == 3 and results["fine_tune"]["ema_start"]
+    assert set(results["shots"]["2"]["per_env"]) == {"0", "7"} and results["init_from"] == str(ckpt)
+    start = out_dir / "start_policy"  # the average baked in: what the checkpoint evaluates
+    assert json.loads((start / "config.json").read_text())["ema_decay"] == 0
+    config = json.loads((ckpt / "config.json").read_text())
+    for env in (0, 7):
+        folder = out_dir / "k2" / f"env{env:03d}"
+        demos = folder / "demos"
+        stats = json.loads((demos / "meta" / "stats.json").read_text())
+        assert stats["action"]["min"] == policy_stats(start)["action"]["min"].tolist()
+        tasks = pd.read_parquet(demos / "meta" / "tasks.parquet").index.tolist()
+        assert len(tasks) == 1
+        # The subset holds the very episodes the policy would draw from the full dataset, frame for frame.
+        chosen = eval_demo_episodes(config, collected_state, tasks[0], 2, 1000)
+        full, sub = (pd.concat(pd.read_parquet(f) for f in sorted((root / "data").glob("*/*.parquet")))
+                     for root in (collected_state, demos))  # fmt: skip
+        kept = full[full["episode_index"].isin(chosen)].sort_values(["episode_index", "frame_index"])
+        key = "observation.environment_state"
+        assert sub["episode_index"].nunique() == 2
+        assert np.array_equal(np.stack(sub[key].to_numpy()), np.stack(kept[key].to_numpy()))
+        weights = folder / "train" / "checkpoints" / "000003" / "pretrained_model" / "model.safetensors"
+        tuned, before = load_weights(weights), load_weights(start / "model.safetensors")
+        assert any(not torch.equal(tuned[k], before[k]) for k in before)  # it trained

@@ -122,12 +122,15 @@ def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> 
     put("elsewhere/e", demo_robot="panda", train_demo_robot="panda", cube_rgba=[1, 0, 0, 1])  # a diagnostic
     put("elsewhere/f", obs_type="images", demo_robot="panda", shots={"4": results["shots"]["5"]})  # no column
     put("elsewhere/g", demo_robot="panda", train_demo_robot="panda", ablations=["inverse_model"])  # Table 5
+    put("elsewhere/h", demo_robot="panda", train_demo_robot="panda", ema=True, fine_tuned=True)  # tuned
     rows = {(r["track"], r["setting"], r["method"]): r for r in collect_rows(tmp_path)}
     assert set(rows) == {
         ("state", "differ", "scan"),
         ("images", "differ", "scan"),
         ("state", "differ, Panda demos at test", "scan"),
+        ("state", "same, EMA, fine-tuned", "scan"),
     }
+    assert rows[("state", "same, EMA, fine-tuned", "scan")]["paper"][1] == "85.00 ± 10.69"
     assert rows[("state", "differ", "scan")]["cells"]["pp_k5"]["run"].endswith("test_bc_panda")
     assert rows[("images", "differ", "scan")]["cells"]["pp_k5"]["scenes"] == "pair"
     assert rows[("state", "differ", "scan")]["paper"] and not rows[("state", SETTINGS[2], "scan")]["paper"]

@@ -36,13 +36,17 @@ TRACKS = ("images", "state")  # obs_type: camera images, or the objects' low-dim
 SETTINGS = ("same", "differ", "differ, Panda demos at test")
 TASKS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
 SHOTS = ("1", "5")  # the K of Table 1's columns
-# Table 1 of the paper without fine-tuning (meta-BC adapts by construction): (PP 1, PP 5, PPP 1, PPP 5).
+# Table 1 of the paper (meta-BC adapts by construction): (PP 1, PP 5, PPP 1, PPP 5).
 PAPER: dict[tuple[str, str], tuple[str, str, str, str]] = {
     ("same", "bc"): ("01.70 ± 03.31", "01.70 ± 03.31", "03.30 ± 04.04", "03.30 ± 04.04"),
     ("same", "metabc"): ("12.86 ± 12.74", "28.84 ± 09.82", "05.54 ± 09.76", "28.57 ± 12.67"),
     ("same", "taskemb"): ("35.09 ± 34.99", "34.11 ± 34.50", "17.77 ± 18.47", "18.39 ± 19.66"),
     ("same", "tanet"): ("28.75 ± 14.24", "40.75 ± 12.37", "46.43 ± 21.69", "48.13 ± 18.79"),
     ("same", "scan"): ("67.05 ± 21.31", "75.45 ± 17.66", "46.34 ± 13.18", "47.86 ± 13.69"),
+    # The rows with fine-tuning (same expert: the demos carry the agent's actions).
+    ("same, fine-tuned", "taskemb"): ("54.20 ± 25.74", "83.39 ± 13.47", "47.23 ± 18.85", "58.39 ± 18.49"),
+    ("same, fine-tuned", "tanet"): ("53.93 ± 20.54", "64.82 ± 15.84", "52.05 ± 21.04", "68.57 ± 14.16"),
+    ("same, fine-tuned", "scan"): ("64.64 ± 21.50", "85.00 ± 10.69", "55.80 ± 20.24", "58.48 ± 22.56"),
     ("differ", "metabc"): ("06.52 ± 09.95", "05.80 ± 08.17", "00.00 ± 00.00", "00.00 ± 00.00"),
     ("differ", "taskemb"): ("18.04 ± 09.81", "18.66 ± 09.61", "12.32 ± 14.70", "12.23 ± 15.12"),
     ("differ", "tanet"): ("42.50 ± 14.82", "47.95 ± 14.63", "24.02 ± 26.30", "25.54 ± 27.20"),
@@ -122,7 +126,7 @@ def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
     order = {key: i for i, key in enumerate(_row_order())}
     ordered = [rows[key] for key in sorted(rows, key=lambda key: order.get(key, len(order)))]
     for row in ordered:
-        row["paper"] = PAPER.get((row["setting"].removesuffix(", EMA"), row["method"]))
+        row["paper"] = PAPER.get((row["setting"].replace(", EMA", ""), row["method"]))
     return ordered
 
 
