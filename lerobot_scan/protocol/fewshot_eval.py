@@ -291,6 +291,32 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def results_head(run: FewShotRun, provenance: dict[str, Any], swapped_demos: bool) -> dict[str, Any]:
+    """What a results.json says of the run before its per-K summaries (``shots``, empty here)."""
+    return {
+        "task": run.task,
+        "policy_path": str(run.policy_path),
+        "demo_root": str(run.demo_root),
+        "split": run.split,
+        "episodes_per_env": run.episodes_per_env,
+        "seed": run.seed,
+        "swapped_demos": swapped_demos,
+        "trained_weights": run.trained_weights,
+        "scenes": run.scenes,
+        "cube_rgba": run.cube_rgba,
+        "end_on_failure": run.end_on_failure,
+        **provenance,
+        "shots": {},
+    }
+
+
+def summarize_shots(info: dict[str, Any], task: str, split: str) -> dict[str, Any]:
+    """One K's entry of results.json: the paper's numbers of an eval_info, split by target slot too."""
+    summary = summarize_eval_info(info, NUM_STAGES[task])
+    summary["success_by_slot"] = by_slot(summary, split)
+    return summary
+
+
 def by_slot(summary: dict[str, Any], split: str) -> dict[str, float]:
     """Mean success over the environments whose target sits in the front and in the rear slot."""
     rates: dict[str, list[float]] = {"front": [], "rear": []}
@@ -318,21 +344,6 @@ def main(argv: list[str] | None = None) -> int:
         args.demo_root = write_swapped_demos(
             args.demo_root, args.output_dir / "swapped_demos", args.task, args.split
         )
-    results: dict[str, Any] = {
-        "task": args.task,
-        "policy_path": str(args.policy_path),
-        "demo_root": str(args.demo_root),
-        "split": args.split,
-        "episodes_per_env": args.episodes_per_env,
-        "seed": args.seed,
-        "swapped_demos": args.swap_demos,
-        "trained_weights": args.trained_weights,
-        "scenes": args.scenes,
-        "cube_rgba": args.cube_rgba,
-        "end_on_failure": not args.full_episodes,
-        **provenance,
-        "shots": {},
-    }
     run = FewShotRun(
         policy_path=args.policy_path,
         task=args.task,
@@ -353,6 +364,7 @@ def main(argv: list[str] | None = None) -> int:
         cube_rgba=args.cube_rgba,
         end_on_failure=not args.full_episodes,
     )
+    results = results_head(run, provenance, args.swap_demos)
     for shots in args.shots:
         try:
             info = run.run(shots, args.output_dir / f"k{shots}")
@@ -366,9 +378,7 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 1
-        summary = summarize_eval_info(info, NUM_STAGES[args.task])
-        summary["success_by_slot"] = by_slot(summary, args.split)
-        results["shots"][str(shots)] = summary
+        summary = results["shots"][str(shots)] = summarize_shots(info, args.task, args.split)
         stages = ", ".join(f"{100 * s:.1f}%" for s in summary["stage_success_mean"])
         print(
             f"[scan-fewshot-eval] K={shots}: success {format_mean_std(summary)} over {summary['n_envs']} "

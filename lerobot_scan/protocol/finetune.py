@@ -27,6 +27,8 @@ environments are reused on a rerun; a fine-tuned checkpoint is deleted once its 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import json
 import os
 import shutil
@@ -43,14 +45,15 @@ from gym_scan.tasks import get_task
 from lerobot_scan.protocol.fewshot_eval import (
     NUM_STAGES,
     FewShotRun,
-    by_slot,
     console_script,
     merge_eval_infos,
     plot_results,
+    results_head,
+    summarize_shots,
 )
-from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
+from lerobot_scan.protocol.preflight import check_checkpoint, check_demos, demo_keys
 from lerobot_scan.protocol.provenance import result_provenance
-from lerobot_scan.protocol.report import format_mean_std, summarize_eval_info, write_json_atomic
+from lerobot_scan.protocol.report import format_mean_std, write_json_atomic
 from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
 
 NORMALIZER_STATE = "policy_preprocessor_step_*_normalizer_processor.safetensors"
@@ -60,15 +63,15 @@ def eval_demo_episodes(
     config: dict[str, Any], demo_root: Path, task: str, shots: int, seed: int
 ) -> list[int]:
     """The episodes of ``demo_root`` a policy with ``config`` conditions on for ``task`` at evaluation."""
+    return _demo_bank(demo_keys(config)[0], Path(demo_root)).eval_demos(task, shots, seed)
+
+
+@functools.cache
+def _demo_bank(key: str, demo_root: Path) -> Any:
+    """The policy's own demo reader, opened once per dataset; it decodes nothing until asked."""
     from lerobot_scan.policies.common.demos import DemoBank
 
-    key = (
-        config.get("env_state_key", "observation.environment_state")
-        if config.get("obs_type") == "state"
-        else config.get("rgb_key", "observation.images.front")
-    )
-    bank = DemoBank("local/demos", demo_root, key, None, max_frames=2)  # decodes nothing until asked
-    return bank.eval_demos(task, shots, seed)
+    return DemoBank("local/demos", demo_root, key, None, max_frames=2)
 
 
 def policy_stats(policy_path: Path) -> dict[str, dict[str, Any]]:
@@ -85,27 +88,26 @@ def policy_stats(policy_path: Path) -> dict[str, dict[str, Any]]:
     return stats
 
 
-def write_demo_subset(demo_root: Path, episodes: list[int], stats: dict[str, Any], out: Path) -> Path:
-    """``episodes`` of ``demo_root`` as a dataset at ``out`` (LeRobot's ``delete_episodes``), with ``stats``
-    as its statistics. Written beside ``out`` and renamed, so ``out`` is always complete."""
+def write_demo_subset(source: Any, episodes: list[int], stats: dict[str, Any], out: Path) -> Path:
+    """``episodes`` of the LeRobotDataset ``source`` as a dataset at ``out`` (LeRobot's ``delete_episodes``),
+    with ``stats`` as its statistics. Written beside ``out`` and renamed, so ``out`` is always complete."""
     if (out / "meta" / "info.json").is_file():
         return out
-    from lerobot.datasets import LeRobotDataset
     from lerobot.datasets.dataset_tools import delete_episodes
     from lerobot.datasets.io_utils import write_stats
 
     partial = out.with_name(out.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
-    source = LeRobotDataset("local/demos", root=demo_root)
+    root = Path(source.root)
     drop = [ep for ep in range(source.meta.total_episodes) if ep not in set(episodes)]
     if drop:
         delete_episodes(source, drop, output_dir=partial, repo_id=f"local/{out.parent.name}_{out.name}")
     else:  # the dataset holds exactly these episodes
-        shutil.copytree(demo_root, partial)
+        shutil.copytree(root, partial)
     write_stats(stats, partial)
-    for extra in ("scan_collection.json",):  # gym-scan-collect's record: split, robot, seeds
-        if (demo_root / "meta" / extra).is_file():
-            shutil.copy2(demo_root / "meta" / extra, partial / "meta" / extra)
+    record = root / "meta" / "scan_collection.json"  # gym-scan-collect's: split, robot, seeds
+    if record.is_file():
+        shutil.copy2(record, partial / "meta" / record.name)
     partial.rename(out)
     return out
 
@@ -153,20 +155,21 @@ def env_folder(args: argparse.Namespace, shots: int, index: int) -> Path:
 
 
 def prepare(
-    args: argparse.Namespace, config: dict[str, Any], stats: dict[str, Any], shots: int, index: int
-) -> tuple[list[int], Path]:
+    args: argparse.Namespace, config: dict[str, Any], source: Any, stats: dict[str, Any], shots: int,
+    index: int,
+) -> tuple[list[int], Path]:  # fmt: skip
     """The K demos of one environment the meta-test conditions on, and the dataset of them."""
     task = get_task(TASK_OF_GYM_ID[args.task]).describe(get_environment(args.split, index))
     episodes = eval_demo_episodes(config, args.demo_root, task, shots, args.seed)
-    return episodes, write_demo_subset(
-        args.demo_root, episodes, stats, env_folder(args, shots, index) / "demos"
-    )
+    return episodes, write_demo_subset(source, episodes, stats, env_folder(args, shots, index) / "demos")
 
 
 def finetune_and_eval(
-    args: argparse.Namespace, start: Path, shots: int, index: int, episodes: list[int], demos: Path
-) -> dict[str, Any]:
-    """One environment: the fine-tuning on its K demos, then its meta-test (reused when finished)."""
+    args: argparse.Namespace, template: FewShotRun, start: Path, shots: int, index: int, episodes: list[int],
+    demos: Path,
+) -> dict[str, Any]:  # fmt: skip
+    """One environment: the fine-tuning on its K demos, then its meta-test (reused when finished);
+    ``template`` is the meta-test of every environment, run here on the tuned copy and its K demos."""
     folder = env_folder(args, shots, index)
     eval_dir = folder / "eval"
     if (eval_dir / "eval_info.json").is_file():
@@ -183,20 +186,7 @@ def finetune_and_eval(
             ).returncode
         if code != 0:
             raise RuntimeError(f"lerobot-train of env {index} (K={shots}) exited with {code}: see {log}")
-    run = FewShotRun(
-        policy_path=tuned,
-        task=args.task,
-        demo_root=demos,
-        split=args.split,
-        env_indices=[index],
-        episodes_per_env=args.episodes_per_env,
-        batch_size=args.batch_size,
-        seed=args.seed,
-        max_episode_steps=args.max_episode_steps,
-        device=args.device,
-        render_size=args.render_size,
-        videos_per_env=args.videos_per_env,
-    )
+    run = dataclasses.replace(template, policy_path=tuned, demo_root=demos, env_indices=[index])
     info = run.run(shots, eval_dir)
     if not args.keep_checkpoints:
         shutil.rmtree(train / "checkpoints", ignore_errors=True)
@@ -260,20 +250,27 @@ def main(argv: list[str] | None = None) -> int:
     stats = policy_stats(start)
     if args.workers > 1:  # the subprocesses share the cores: a thread per core each would thrash
         os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // args.workers)))
+    from lerobot.datasets import LeRobotDataset
+
+    source = LeRobotDataset("local/demos", root=args.demo_root)
+    template = FewShotRun(
+        policy_path=args.policy_path,
+        task=args.task,
+        demo_root=args.demo_root,
+        split=args.split,
+        env_indices=env_indices,
+        episodes_per_env=args.episodes_per_env,
+        batch_size=args.batch_size,
+        seed=args.seed,
+        max_episode_steps=args.max_episode_steps,
+        device=args.device,
+        render_size=args.render_size,
+        videos_per_env=args.videos_per_env,
+    )
     provenance = result_provenance(args.policy_path, args.demo_root, trained_weights=False)
-    results: dict[str, Any] = {
-        "task": args.task,
-        "policy_path": str(args.policy_path),
-        "demo_root": str(args.demo_root),
-        "split": args.split,
-        "episodes_per_env": args.episodes_per_env,
-        "seed": args.seed,
-        "swapped_demos": False,
-        "trained_weights": False,
-        "scenes": "pair",
-        "cube_rgba": None,
-        "end_on_failure": True,
-        **provenance,
+    results = results_head(template, provenance, swapped_demos=False)
+    results.pop("shots")  # to come after the fine-tuning's fields, as it ends every results.json
+    results |= {
         "fine_tuned": True,
         "init_from": str(args.policy_path),  # every environment's fine-tuned copy started from it
         "fine_tune": {
@@ -286,9 +283,12 @@ def main(argv: list[str] | None = None) -> int:
     }
     for shots in args.shots:
         # Datasets in this process, one after the other; fine-tuning and tests in parallel subprocesses.
-        prepared = {i: prepare(args, config, stats, shots, i) for i in env_indices}
+        prepared = {i: prepare(args, config, source, stats, shots, i) for i in env_indices}
         with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-            jobs = [pool.submit(finetune_and_eval, args, start, shots, i, *prepared[i]) for i in env_indices]
+            jobs = [
+                pool.submit(finetune_and_eval, args, template, start, shots, i, *prepared[i])
+                for i in env_indices
+            ]
             try:
                 infos = [job.result() for job in jobs]
             except (RuntimeError, ValueError, subprocess.CalledProcessError) as e:
@@ -298,9 +298,9 @@ def main(argv: list[str] | None = None) -> int:
                     file=sys.stderr,
                 )
                 return 1
-        summary = summarize_eval_info(merge_eval_infos(infos), NUM_STAGES[args.task])
-        summary["success_by_slot"] = by_slot(summary, args.split)
-        results["shots"][str(shots)] = summary
+        summary = results["shots"][str(shots)] = summarize_shots(
+            merge_eval_infos(infos), args.task, args.split
+        )
         print(
             f"[scan-finetune-eval] K={shots}: success {format_mean_std(summary)} over "
             f"{summary['n_envs']} envs ({summary['n_episodes']} episodes), fine-tuned {args.steps} steps "

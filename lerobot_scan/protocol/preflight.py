@@ -117,6 +117,16 @@ def check_video(path: Path, end_s: float) -> None:
         raise ValueError(f"{path} ends before {end_s:.1f} s, where its last episode ends: recollect it.")
 
 
+def demo_keys(config: dict[str, Any]) -> list[str]:
+    """The features a policy with ``config`` (a config.json) reads from its demos: the environment state
+    (state track), or the RGB image and the depth image if it uses one."""
+    if config.get("obs_type") == "state":
+        return [config.get("env_state_key", "observation.environment_state")]
+    return [config.get("rgb_key", "observation.images.front")] + (
+        [config["depth_key"]] if config.get("depth_key") else []
+    )
+
+
 def check_demos(
     config: dict[str, Any], demo_root: Path, gym_id: str, split: str, env_indices: list[int], shots: int
 ) -> None:
@@ -129,11 +139,7 @@ def check_demos(
         raise ValueError(f"{demo_root} is not a LeRobotDataset (no meta/info.json).")
     info = json.loads(info_path.read_text())
     features = info["features"]
-    if config.get("obs_type") == "state":
-        keys = [config.get("env_state_key", "observation.environment_state")]
-    else:
-        keys = [config.get("rgb_key", "observation.images.front")]
-        keys += [config["depth_key"]] if config.get("depth_key") else []
+    keys = demo_keys(config)
     for key in keys:  # (any image size: the heads resize frames to the policy's)
         if key not in features:
             raise ValueError(
