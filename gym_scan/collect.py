@@ -45,7 +45,7 @@ from gym_scan.collect_plan import (
     parse_env_indices,
     plan_episodes,
 )
-from gym_scan.dataset import SUMMARY_FILE, embed_only_where_needed
+from gym_scan.dataset import SUMMARY_FILE, embed_only_where_needed, mean_length
 from gym_scan.labels import format_check
 from gym_scan.staging import iter_staged, write_dataset
 
@@ -92,6 +92,9 @@ def _summary(
         "length_min": min(lengths),
         "length_mean": float(np.mean(lengths)),
         "length_max": max(lengths),
+        # The length bias of sub-optimal demos (Experiment 2): their mean length beside the optimal ones'.
+        "length_mean_optimal": mean_length(metas, suboptimal=False),
+        "length_mean_suboptimal": mean_length(metas, suboptimal=True),
         "bytes": total_bytes,
         "bytes_per_episode": total_bytes / len(metas),
         # Rollout time summed over workers (all runs if resumed); wall time of the run that wrote the dataset.
@@ -108,6 +111,7 @@ LATER_ARGS = {
     "gripper_flip": 0.0,
     "obs_type": "pixels_agent_pos",
     "cube_colours": "split",
+    "detours": 1,
 }
 
 
@@ -205,6 +209,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="fraction of demos per env from the sub-optimal (length-variant) expert",
     )
     add(
+        "detours",
+        type=int,
+        default=1,
+        help="waypoints in a sub-optimal demo's detour (1: a PP demo ~8 %% longer; more: longer demos)",
+    )
+    add(
         "action_noise",
         type=float,
         default=0.0,
@@ -252,6 +262,8 @@ def config_from_args(args: argparse.Namespace) -> CollectConfig:
         raise CollectError(f"--episodes-per-env must be >= 1, got {episodes}")
     if not 0.0 <= args.suboptimal_fraction <= 1.0:
         raise CollectError(f"--suboptimal-fraction must be in [0, 1], got {args.suboptimal_fraction}")
+    if args.detours < 1:
+        raise CollectError(f"--detours must be >= 1, got {args.detours}")
     if args.action_noise < 0:
         raise CollectError(f"--action-noise must be >= 0 (metres), got {args.action_noise}")
     if not 0.0 <= args.gripper_flip <= 1.0:
@@ -269,6 +281,7 @@ def config_from_args(args: argparse.Namespace) -> CollectConfig:
         root=Path(root).absolute(),
         repo_id=repo_id,
         suboptimal_fraction=args.suboptimal_fraction,
+        detours=args.detours,
         image_size=args.image_size,
         seed=args.seed,
         action_noise=args.action_noise,

@@ -31,6 +31,7 @@ EPISODE_ARGS = (
     "env_indices",
     "episodes_per_env",
     "suboptimal_fraction",
+    "detours",
     "image_size",
     "seed",
     "action_noise",
@@ -61,6 +62,7 @@ class CollectConfig:
     root: Path
     repo_id: str
     suboptimal_fraction: float = 0.0
+    detours: int = 1  # waypoints of a sub-optimal demo's detour (its length bias)
     image_size: int = 64
     seed: int = 0
     action_noise: float = 0.0

@@ -88,6 +88,12 @@ def read_episode_metadata(root: str | Path) -> list[dict[str, Any]]:
         return [json.loads(line) for line in f if line.strip()]
 
 
+def mean_length(metas: list[dict[str, Any]], suboptimal: bool) -> float | None:
+    """Mean length of the sub-optimal (or the optimal) episodes of `metas`; None if there are none."""
+    lengths = [m["length"] for m in metas if m["suboptimal"] == suboptimal]
+    return float(sum(lengths) / len(lengths)) if lengths else None
+
+
 def read_collection_summary(root: str | Path) -> dict[str, Any]:
     """The summary `gym-scan-collect` writes: arguments, success rates, lengths, sizes, wall time."""
     return json.loads((Path(root) / SUMMARY_FILE).read_text())

@@ -10,9 +10,9 @@ fingers hold the cube, open on arrival above the bowl, leave once open, start of
 condition of what the policy observes (the TCP, the gripper opening and the objects), never after a hidden
 count of steps; tolerances are about 1 cm, which a learned policy can reach. ``gym_scan.labels`` measures it
 on datasets. Waypoints are recomputed from the live object positions (the cube
-or cup may have been nudged). ``suboptimal=True`` inserts trivial moves that still finish the task: one random
-detour waypoint in the air before one of the transfers, held for 0-2 steps (SCAN's Experiment 2 uses such
-demonstrations).
+or cup may have been nudged). ``suboptimal=True`` inserts trivial moves that still finish the task: a detour
+of ``detours`` random waypoints in the air before one of the transfers, each held for 0-2 steps (SCAN's
+Experiment 2 uses such demonstrations; one waypoint makes a PP demo ~8 % longer, three ~2x that and more).
 
 Labelling perturbed states (noise-injected collection, DART: Laskey et al. 2017): the expert's command
 integrates its own last command, so a collector that executes a perturbed action calls :meth:`executed` with
@@ -68,6 +68,7 @@ class ScriptedExpert:
     Args:
         env: a ``ScanEnv`` (wrappers are looked through with ``env.unwrapped``).
         suboptimal: insert detours and pauses (valid but longer demonstrations).
+        detours: waypoints of a sub-optimal episode's detour (its length bias; ignored when optimal).
         seed: seed of the expert's own RNG (detours and pauses only; the optimal expert is deterministic).
         max_step: cap on the commanded TCP displacement per step (m); 3 cm at 10 Hz = 0.3 m/s.
 
@@ -76,10 +77,18 @@ class ScriptedExpert:
     """
 
     def __init__(
-        self, env: gym.Env, suboptimal: bool = False, seed: int | None = None, max_step: float = 0.03
+        self,
+        env: gym.Env,
+        suboptimal: bool = False,
+        seed: int | None = None,
+        max_step: float = 0.03,
+        detours: int = 1,
     ):
+        if detours < 1:
+            raise ValueError(f"detours must be >= 1 (waypoints of a sub-optimal detour), got {detours}")
         self.env = env
         self.suboptimal = suboptimal
+        self.detours = detours
         self.max_step = max_step
         self._rng = np.random.default_rng(seed)
         self._plan: list[Waypoint] = []
@@ -182,11 +191,15 @@ class ScriptedExpert:
         return plan
 
     def _detour(self, slot: int, gripper: float) -> list[Waypoint]:
-        """Sub-optimal only: a random waypoint in the air, held for 0-2 steps, before transfer ``slot``."""
+        """Sub-optimal only: ``detours`` random waypoints in the air, each held for 0-2 steps, before
+        transfer ``slot``."""
         if slot != self._detour_slot:
             return []
+        return [self._detour_point(gripper, needs_cube=slot == 0) for _ in range(self.detours)]
+
+    def _detour_point(self, gripper: float, needs_cube: bool) -> Waypoint:
         point = np.array(
             [self._rng.uniform(0.32, 0.55), self._rng.uniform(-0.15, 0.15), self._rng.uniform(0.18, 0.26)]
         )
         pause = int(self._rng.integers(0, 3))
-        return [Waypoint(lambda e: point, gripper, hold=pause, tolerance=0.04, needs_cube=slot == 0)]
+        return Waypoint(lambda e: point, gripper, hold=pause, tolerance=0.04, needs_cube=needs_cube)

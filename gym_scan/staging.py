@@ -79,17 +79,19 @@ def rollout(
     action_noise: float = 0.0,
     gripper_flip: float = 0.0,
     cube_rgba: tuple[float, ...] | None = None,
+    detours: int = 1,
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One expert episode: per-frame (observation, expert action, stage in progress) and the final info.
 
     With ``action_noise`` (std in metres) or ``gripper_flip`` (probability per step) the env executes a
     perturbed action (seeded by ``seed``) and the expert continues from it (``ScriptedExpert.executed``);
-    ``cube_rgba`` paints the cube for this episode (the expert does not look at colours)."""
+    ``cube_rgba`` paints the cube for this episode (the expert does not look at colours); ``detours`` is the
+    sub-optimal expert's detour length in waypoints."""
     from gym_scan import ScriptedExpert, depth
     from gym_scan.env import ACTION_HIGH, ACTION_LOW
 
     obs, info = env.reset(seed=seed, options={"cube_rgba": cube_rgba} if cube_rgba else None)
-    expert = ScriptedExpert(env, suboptimal=suboptimal, seed=seed)
+    expert = ScriptedExpert(env, suboptimal=suboptimal, seed=seed, detours=detours)
     expert.reset()
     noise_rng = np.random.default_rng([seed, 104729])
     noisy = action_noise > 0 or gripper_flip > 0
@@ -136,7 +138,9 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
     for retry in range(cfg.max_retries + 1):
         seed = episode_seed(cfg.seed, spec.env_index, spec.episode, retry)
         rgba = random_cube_rgba(seed) if cfg.cube_colours == "random" else None
-        frames, info = rollout(env, seed, spec.suboptimal, cfg.action_noise, cfg.gripper_flip, rgba)
+        frames, info = rollout(
+            env, seed, spec.suboptimal, cfg.action_noise, cfg.gripper_flip, rgba, cfg.detours
+        )
         if info["is_success"]:
             break
     else:
@@ -154,6 +158,7 @@ def stage_episode(cfg: CollectConfig, spec: EpisodeSpec) -> dict[str, Any]:
         "seed": seed,
         "retries": retry,
         "suboptimal": spec.suboptimal,
+        "detours": cfg.detours if spec.suboptimal else 0,
         "action_noise": cfg.action_noise,
         "gripper_flip": cfg.gripper_flip,
         "cube_rgba": rgba,  # None: the split's colour

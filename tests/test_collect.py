@@ -116,6 +116,11 @@ def test_different_args_on_existing_root_fail(
     err = capsys.readouterr().err
     assert "seed" in err and "existing=3" in err
     assert _collect(datasets["panda"], "panda") == 0  # same arguments: already complete, nothing to do
+    # The sub-optimal detour length is part of what a dataset holds; a bad value is named.
+    assert collect.main([*ARGS, "--robot", "panda", "--root", str(datasets["panda"]), "--detours", "2"]) == 2
+    assert "detours: existing=1 requested=2" in capsys.readouterr().err
+    assert collect.main([*ARGS, "--root", str(datasets["panda"]), "--detours", "0"]) == 2
+    assert "--detours must be >= 1" in capsys.readouterr().err
 
 
 def test_random_cube_colours_change_the_look_not_the_playouts(

@@ -42,18 +42,23 @@ def test_expert_succeeds_with_stage_progression(env_id: str, robot: str) -> None
         assert set(stages) == set(range(info["num_stages"] + 1))
 
 
-def test_suboptimal_expert_succeeds_and_takes_longer() -> None:
-    env = gym.make("ScanPickPlace-v0", render_obs=False)
+@pytest.mark.parametrize("task", ["ScanPickPlace-v0", "ScanPickPlacePush-v0"])
+def test_suboptimal_expert_succeeds_and_takes_longer(task: str) -> None:
+    """Sub-optimal demos still finish the task, and longer detours (Experiment 2's length bias) make them
+    longer still, within the 100-step limit."""
+    env = gym.make(task, render_obs=False)
     lengths = {}
-    for suboptimal in (False, True):
-        expert = gym_scan.ScriptedExpert(env, suboptimal=suboptimal, seed=1)
+    for detours in (0, 1, 4):  # 0: the optimal expert
+        expert = gym_scan.ScriptedExpert(env, suboptimal=detours > 0, seed=1, detours=max(detours, 1))
         total = 0
         for seed in range(3):
             info, stages = rollout(env, expert, seed, seed)
             assert info["is_success"]
             total += len(stages) - 1
-        lengths[suboptimal] = total
-    assert lengths[True] > lengths[False]
+        lengths[detours] = total
+    assert lengths[0] < lengths[1] < lengths[4]
+    with pytest.raises(ValueError, match="detours must be >= 1"):
+        gym_scan.ScriptedExpert(env, suboptimal=True, detours=0)
 
 
 def test_noise_injected_rollout_succeeds_and_is_seeded() -> None:

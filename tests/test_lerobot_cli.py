@@ -122,13 +122,17 @@ def test_train_then_eval(collected, tmp_path):
     # Experiment 2 of the paper: K demos of which n = 0..K are sub-optimal, collected and evaluated.
     robust_dir = tmp_path / "robust"
     robust_args = [str(BIN / "scan-robustness"), f"--policy=scan={ckpt}", "--k=1", "--episodes=1",
-                   "--max-episode-steps=3", f"--output-dir={robust_dir}"]  # fmt: skip
+                   "--max-episode-steps=3", "--detours=3", f"--output-dir={robust_dir}"]  # fmt: skip
     run([*robust_args, "--env-indices=0,1"], cwd=tmp_path)
     robust = json.loads((robust_dir / "results.json").read_text())
     assert set(robust["success"]["scan"]) == {"0", "1"} and (robust_dir / "results.png").exists()
     assert set(robust["per_env"]["scan"]["1"]) == {"0", "1"} and robust["env_indices"] == [0, 1]
     episodes = [json.loads(line) for line in (robust_dir / "demos/sub1/meta/scan_episodes.jsonl").open()]
-    assert [e["suboptimal"] for e in episodes] == [True, True]  # one demo per env, K = 1
+    assert [(e["suboptimal"], e["detours"]) for e in episodes] == [(True, 3), (True, 3)]  # K = 1 per env
+    # The length bias is recorded: n = 0 has only optimal demos, n = K only (longer) sub-optimal ones.
+    assert robust["detours"] == 3 and robust["demo_length"]["0"]["suboptimal"] is None
+    assert robust["demo_length"]["1"]["optimal"] is None
+    assert robust["demo_length"]["1"]["suboptimal"] > robust["demo_length"]["0"]["optimal"]
     # A rerun over other environments into the same folder is refused, not mixed with the first's demos.
     rerun = subprocess.run([*robust_args, "--env-indices=2"], cwd=tmp_path, capture_output=True, text=True)
     assert rerun.returncode == 2 and "different arguments" in rerun.stderr, rerun.stderr[-2000:]

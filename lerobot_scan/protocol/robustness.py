@@ -22,6 +22,7 @@ from typing import Any
 
 from gym_scan.bowls import ENVIRONMENTS
 from gym_scan.collect_plan import CollectError, parse_env_indices
+from gym_scan.dataset import mean_length, read_episode_metadata
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun, console_script, env_obs_type
 from lerobot_scan.protocol.preflight import check_checkpoint
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
@@ -45,6 +46,7 @@ def collect_demo_set(args: argparse.Namespace, n_suboptimal: int) -> tuple[Path,
         f"--env-indices={','.join(map(str, args.env_indices))}",
         f"--episodes-per-env={args.k}",
         f"--suboptimal-fraction={n_suboptimal / args.k}",
+        f"--detours={args.detours}",
         f"--seed={args.seed}",
         f"--root={root}",
         f"--repo-id={repo_id}",
@@ -97,6 +99,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", default="ur5e", choices=["panda", "ur5e"], help="the demonstrating expert")
     p.add_argument("--k", type=int, default=5, help="demonstrations per set (paper: 5)")
     p.add_argument("--episodes", type=int, default=20, help="trials per (policy, n) (paper: 20)")
+    p.add_argument(
+        "--detours",
+        type=int,
+        default=1,
+        help="waypoints of a sub-optimal demo's detour (its length bias; 1: PP demos ~8 %% longer)",
+    )
     p.add_argument("--seed", type=int, default=2000)
     p.add_argument("--max-episode-steps", type=int, default=100)
     p.add_argument("--batch-size", type=int, default=10, help="trials of an env stepped together")
@@ -105,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:  # before any demo is collected or process started: one line naming the problem, exit 2
         args.env_indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS[args.split])))
+        if args.detours < 1:
+            raise ValueError(
+                f"--detours must be >= 1 (waypoints of a sub-optimal detour), not {args.detours}"
+            )
         if args.batch_size < 1 or args.workers < 1:
             raise ValueError(
                 f"--batch-size and --workers must be >= 1, not {args.batch_size}, {args.workers}"
@@ -117,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
 
     results: dict[str, Any] = {
         "task": args.task, "split": args.split, "env_indices": args.env_indices, "robot": args.robot,
-        "k": args.k, "episodes": args.episodes, "seed": args.seed,
+        "k": args.k, "episodes": args.episodes, "seed": args.seed, "detours": args.detours, "demo_length": {},
         "success": {}, "success_std": {}, "stage_success": {}, "per_env": {},
     }  # fmt: skip
     for n in range(args.k + 1):
@@ -126,6 +138,11 @@ def main(argv: list[str] | None = None) -> int:
         except subprocess.CalledProcessError as e:  # gym-scan-collect has named the problem above
             print(f"scan-robustness: error: gym-scan-collect exited with {e.returncode}", file=sys.stderr)
             return 2
+        metas = read_episode_metadata(demo_root)
+        results["demo_length"][str(n)] = {
+            "optimal": mean_length(metas, suboptimal=False),
+            "suboptimal": mean_length(metas, suboptimal=True),
+        }
         for name, path in args.policy:
             run = FewShotRun(
                 policy_path=path,
