@@ -17,12 +17,14 @@ import pytest
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
 REPO_ID = "scan-lerobot/scan_pp_state"
 REVISION = "0123456789abcdef0123456789abcdef01234567"
-# Per shipped image SCAN: its task (collector's name, env id), a novel environment with a rear-slot target
-# and that environment's reverse (same bowls, other target), whose demos make the swap control (PPP: a pair
-# it succeeds on in both orders, results/image_track/ppp_task_ema/test_ur5e/success_by_bowl.json).
-IMAGE_SCANS = {
+# Per shipped demo-conditioned image policy: its task (collector's name, env id), a novel environment with a
+# rear-slot target and that environment's reverse (same bowls, other target), whose demos make the swap
+# control (PPP: a pair it succeeds on in both orders, results/image_track/ppp_task_ema/test_ur5e/
+# success_by_bowl.json).
+IMAGE_POLICIES = {
     "scan_pp_image": ("pp", "ScanPickPlace-v0", 14, 1),
     "scan_ppp_image": ("ppp", "ScanPickPlacePush-v0", 29, 10),
+    "taskemb_pp_image": ("pp", "ScanPickPlace-v0", 14, 1),
 }
 
 
@@ -121,17 +123,18 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
     assert overall["n_episodes"] == 4 and overall["pc_success"] == 100.0
 
 
-@pytest.mark.parametrize("name", sorted(IMAGE_SCANS))
-def test_shipped_image_scan_reads_its_demos_in_lerobot_eval(name: str, tmp_path: Path) -> None:
-    """`checkpoints/scan_pp_image` and `scan_ppp_image` (images only, results/image_track/) succeed on a
-    novel environment they never saw from 5 fresh UR5e image demos, and fail when the demos are the
-    reverse environment's (same scene, other bowl): they read them. The real `scan-fewshot-eval` and
-    `lerobot-eval`."""
+@pytest.mark.parametrize("name", sorted(IMAGE_POLICIES))
+def test_shipped_image_policy_reads_its_demos_in_lerobot_eval(name: str, tmp_path: Path) -> None:
+    """`checkpoints/scan_pp_image`, `scan_ppp_image` and `taskemb_pp_image` (images only,
+    results/image_track/) succeed on a novel environment they never saw from 5 fresh UR5e image demos, and
+    fail when the demos are the reverse environment's (same scene, other bowl): they read them. The real
+    `scan-fewshot-eval` and `lerobot-eval`."""
     from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
+    from lerobot_scan.policies.taskemb.modeling_taskemb import TaskEmbPolicy
 
-    task, gym_id, env_index, reverse = IMAGE_SCANS[name]
+    task, gym_id, env_index, reverse = IMAGE_POLICIES[name]
     folder = SHIPPED.parent / name
-    policy = ScanPolicy.from_pretrained(folder)
+    policy = {"scan": ScanPolicy, "taskemb": TaskEmbPolicy}[name.split("_")[0]].from_pretrained(folder)
     assert policy.config.obs_type == "images" and policy.config.demo_root is None
     assert "/work/" not in (folder / "config.json").read_text()
     bin_dir, env = Path(sys.executable).parent, {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
