@@ -25,6 +25,7 @@ IMAGE_POLICIES = {
     "scan_pp_image": ("pp", "ScanPickPlace-v0", 14, 1),
     "scan_ppp_image": ("ppp", "ScanPickPlacePush-v0", 29, 10),
     "taskemb_pp_image": ("pp", "ScanPickPlace-v0", 14, 1),
+    "tanet_pp_image": ("pp", "ScanPickPlace-v0", 14, 1),
 }
 
 
@@ -125,16 +126,18 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("name", sorted(IMAGE_POLICIES))
 def test_shipped_image_policy_reads_its_demos_in_lerobot_eval(name: str, tmp_path: Path) -> None:
-    """`checkpoints/scan_pp_image`, `scan_ppp_image` and `taskemb_pp_image` (images only,
+    """`checkpoints/scan_pp_image`, `scan_ppp_image`, `taskemb_pp_image` and `tanet_pp_image` (images only,
     results/image_track/) succeed on a novel environment they never saw from 5 fresh UR5e image demos, and
     fail when the demos are the reverse environment's (same scene, other bowl): they read them. The real
     `scan-fewshot-eval` and `lerobot-eval`."""
     from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
+    from lerobot_scan.policies.tanet.modeling_tanet import TANetPolicy
     from lerobot_scan.policies.taskemb.modeling_taskemb import TaskEmbPolicy
 
     task, gym_id, env_index, reverse = IMAGE_POLICIES[name]
     folder = SHIPPED.parent / name
-    policy = {"scan": ScanPolicy, "taskemb": TaskEmbPolicy}[name.split("_")[0]].from_pretrained(folder)
+    policy_class = {"scan": ScanPolicy, "taskemb": TaskEmbPolicy, "tanet": TANetPolicy}[name.split("_")[0]]
+    policy = policy_class.from_pretrained(folder)
     assert policy.config.obs_type == "images" and policy.config.demo_root is None
     assert "/work/" not in (folder / "config.json").read_text()
     bin_dir, env = Path(sys.executable).parent, {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
