@@ -130,14 +130,16 @@ def test_shipped_image_policy_reads_its_demos_in_lerobot_eval(name: str, tmp_pat
     results/image_track/) succeed on a novel environment they never saw from 5 fresh UR5e image demos, and
     fail when the demos are the reverse environment's (same scene, other bowl): they read them. The real
     `scan-fewshot-eval` and `lerobot-eval`."""
-    from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
-    from lerobot_scan.policies.tanet.modeling_tanet import TANetPolicy
-    from lerobot_scan.policies.taskemb.modeling_taskemb import TaskEmbPolicy
+    from lerobot.policies.factory import get_policy_class
 
+    import lerobot_scan
+
+    lerobot_scan.register()  # what LeRobot's plugin discovery does in its CLIs
     task, gym_id, env_index, reverse = IMAGE_POLICIES[name]
     folder = SHIPPED.parent / name
-    policy_class = {"scan": ScanPolicy, "taskemb": TaskEmbPolicy, "tanet": TANetPolicy}[name.split("_")[0]]
-    policy = policy_class.from_pretrained(folder)
+    policy_type = json.loads((folder / "config.json").read_text())["type"]
+    assert policy_type == name.split("_")[0]
+    policy = get_policy_class(policy_type).from_pretrained(folder)
     assert policy.config.obs_type == "images" and policy.config.demo_root is None
     assert "/work/" not in (folder / "config.json").read_text()
     bin_dir, env = Path(sys.executable).parent, {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}

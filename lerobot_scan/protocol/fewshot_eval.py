@@ -78,6 +78,26 @@ class FewShotRun:
     cube_rgba: list[float] | None = None  # a diagnostic: the cube painted this colour, not the split's
     end_on_failure: bool = True  # end a trial once it has failed (gym_scan Task.has_failed), not at 100 steps
 
+    @classmethod
+    def from_args(cls, args: argparse.Namespace, env_indices: list[int], **fields: Any) -> FewShotRun:
+        """The run of a command line sharing `scan-fewshot-eval`'s flags (policy, task, demos, trials,
+        rendering); ``fields`` sets the rest."""
+        return cls(
+            policy_path=args.policy_path,
+            task=args.task,
+            demo_root=args.demo_root,
+            split=args.split,
+            env_indices=env_indices,
+            episodes_per_env=args.episodes_per_env,
+            batch_size=args.batch_size,
+            seed=args.seed,
+            max_episode_steps=args.max_episode_steps,
+            device=args.device,
+            render_size=args.render_size,
+            videos_per_env=args.videos_per_env,
+            **fields,
+        )
+
     def command(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The command line of one K-shot run over ``env_indices`` (default: the run's): `lerobot-eval`
         with its videos per environment set (:mod:`lerobot_scan.protocol.eval_videos`)."""
@@ -291,8 +311,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def results_head(run: FewShotRun, provenance: dict[str, Any], swapped_demos: bool) -> dict[str, Any]:
-    """What a results.json says of the run before its per-K summaries (``shots``, empty here)."""
+def results_head(
+    run: FewShotRun, provenance: dict[str, Any], swapped_demos: bool, **extra: Any
+) -> dict[str, Any]:
+    """What a results.json says of the run before its per-K summaries (``shots``, empty here); ``extra``
+    (a caller's own fields) comes after the provenance."""
     return {
         "task": run.task,
         "policy_path": str(run.policy_path),
@@ -306,6 +329,7 @@ def results_head(run: FewShotRun, provenance: dict[str, Any], swapped_demos: boo
         "cube_rgba": run.cube_rgba,
         "end_on_failure": run.end_on_failure,
         **provenance,
+        **extra,
         "shots": {},
     }
 
@@ -344,21 +368,11 @@ def main(argv: list[str] | None = None) -> int:
         args.demo_root = write_swapped_demos(
             args.demo_root, args.output_dir / "swapped_demos", args.task, args.split
         )
-    run = FewShotRun(
-        policy_path=args.policy_path,
-        task=args.task,
-        demo_root=args.demo_root,
+    run = FewShotRun.from_args(
+        args,
+        env_indices,
         demo_repo_id=args.demo_repo_id,
-        split=args.split,
-        env_indices=env_indices,
-        episodes_per_env=args.episodes_per_env,
-        batch_size=args.batch_size,
-        seed=args.seed,
-        max_episode_steps=args.max_episode_steps,
-        device=args.device,
         workers=max(1, args.workers),
-        render_size=args.render_size,
-        videos_per_env=args.videos_per_env,
         trained_weights=args.trained_weights,
         scenes=args.scenes,
         cube_rgba=args.cube_rgba,

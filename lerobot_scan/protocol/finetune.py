@@ -253,34 +253,21 @@ def main(argv: list[str] | None = None) -> int:
     from lerobot.datasets import LeRobotDataset
 
     source = LeRobotDataset("local/demos", root=args.demo_root)
-    template = FewShotRun(
-        policy_path=args.policy_path,
-        task=args.task,
-        demo_root=args.demo_root,
-        split=args.split,
-        env_indices=env_indices,
-        episodes_per_env=args.episodes_per_env,
-        batch_size=args.batch_size,
-        seed=args.seed,
-        max_episode_steps=args.max_episode_steps,
-        device=args.device,
-        render_size=args.render_size,
-        videos_per_env=args.videos_per_env,
-    )
+    template = FewShotRun.from_args(args, env_indices)
     provenance = result_provenance(args.policy_path, args.demo_root, trained_weights=False)
-    results = results_head(template, provenance, swapped_demos=False)
-    results.pop("shots")  # to come after the fine-tuning's fields, as it ends every results.json
-    results |= {
-        "fine_tuned": True,
-        "init_from": str(args.policy_path),  # every environment's fine-tuned copy started from it
-        "fine_tune": {
+    results = results_head(
+        template,
+        provenance,
+        swapped_demos=False,
+        fine_tuned=True,
+        init_from=str(args.policy_path),  # every environment's fine-tuned copy started from it
+        fine_tune={
             "steps": args.steps,
             "lr": args.lr,
             "batch_size": args.train_batch_size,
             "ema_start": start != args.policy_path,
         },
-        "shots": {},
-    }
+    )
     for shots in args.shots:
         # Datasets in this process, one after the other; fine-tuning and tests in parallel subprocesses.
         prepared = {i: prepare(args, config, source, stats, shots, i) for i in env_indices}

@@ -113,10 +113,6 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:  # before any demo is collected or process started: one line naming the problem, exit 2
         args.env_indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS[args.split])))
-        if args.detours < 1:
-            raise ValueError(
-                f"--detours must be >= 1 (waypoints of a sub-optimal detour), not {args.detours}"
-            )
         if args.batch_size < 1 or args.workers < 1:
             raise ValueError(
                 f"--batch-size and --workers must be >= 1, not {args.batch_size}, {args.workers}"
