@@ -43,7 +43,7 @@ from gym_scan.collect_plan import parse_env_indices
 from gym_scan.env import ScanEnv
 from gym_scan.ik import DLSSolver
 from lerobot_scan.envs.configs import ScanEnvConfig
-from lerobot_scan.protocol.eval_videos import videos_per_env
+from lerobot_scan.protocol.eval_videos import as_scan_eval
 from lerobot_scan.protocol.fewshot_eval import FewShotRun, env_obs_type
 
 
@@ -158,7 +158,7 @@ def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
     sys.argv = ["lerobot-eval", *run.eval_args(shots, out)]
     start = time.perf_counter()
     try:
-        with videos_per_env(run.videos_per_env):  # as scan-fewshot-eval runs it
+        with as_scan_eval(run.videos_per_env, sys.argv):  # as scan-fewshot-eval runs it
             lerobot_eval.main()
     finally:
         wall = time.perf_counter() - start

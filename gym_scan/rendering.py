@@ -7,10 +7,14 @@ first GL context is created, or MuJoCo falls back to GLFW, which fails without a
 
 Contexts are created lazily by :class:`OffscreenRenderer` on first use, so an env can be built in the parent
 and in ``AsyncVectorEnv`` workers (``forkserver``/``spawn``) alike; GL contexts must not cross a fork.
+Renderers of models with the same visual assets (the sub-envs of one environment in a vector env) share one
+GL context and ``MjrContext`` in a process: making one costs ~100 ms on llvmpipe (asset upload and shader
+compilation on the first draw), ten times per environment in an image meta-test batch of 10.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import subprocess
 import sys
@@ -63,6 +67,62 @@ def _gl_context(width: int, height: int) -> Any:
     return GLContext(width, height)
 
 
+# Model fields that ``mjr_makeContext`` uploads or sizes buffers from; models equal in all of them can be
+# drawn from one MjrContext (the scene, built per model and data by ``mjv_updateScene``, carries the rest).
+_ASSET_PREFIXES = ("mesh_", "hfield_", "tex_", "skin_", "mat_texid")
+
+
+def _assets_key(model: mujoco.MjModel) -> str:
+    digest = hashlib.blake2b(digest_size=16)
+    for name in sorted(dir(model)):
+        value = getattr(model, name) if name.startswith(_ASSET_PREFIXES) else None
+        if isinstance(value, np.ndarray):
+            digest.update(name.encode() + np.ascontiguousarray(value).tobytes())
+    vis, stat = model.vis, model.stat
+    scalars = [vis.global_.offwidth, vis.global_.offheight, vis.quality.offsamples, vis.quality.shadowsize]
+    scalars += [vis.quality.numslices, vis.quality.numstacks, vis.quality.numquads, stat.extent]
+    scalars += [vis.map.fogstart, vis.map.fogend, vis.map.haze, vis.map.shadowclip, vis.map.shadowscale]
+    scalars += [*vis.rgba.fog, *vis.rgba.haze]
+    digest.update(np.array(scalars, dtype=np.float64).tobytes())
+    return digest.hexdigest()
+
+
+class _SharedContext:
+    """A GL context and the ``MjrContext`` of one asset set, counted by the renderers that use it."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.gl = _gl_context(model.vis.global_.offwidth, model.vis.global_.offheight)
+        self.gl.make_current()
+        self.mjr = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.mjr)
+        self.users = 0
+
+
+_shared: dict[str, _SharedContext] = {}
+_shared_pid = os.getpid()
+
+
+def _acquire(model: mujoco.MjModel) -> tuple[str, _SharedContext]:
+    global _shared_pid
+    if os.getpid() != _shared_pid:  # a forked child: the parent's contexts are not ours to use or free
+        _shared.clear()
+        _shared_pid = os.getpid()
+    key = _assets_key(model)
+    if key not in _shared:
+        _shared[key] = _SharedContext(model)
+    _shared[key].users += 1
+    return key, _shared[key]
+
+
+def _release(key: str, context: _SharedContext) -> None:
+    context.users -= 1
+    if context.users == 0 and _shared.get(key) is context:
+        del _shared[key]
+        context.gl.make_current()
+        context.mjr.free()
+        context.gl.free()
+
+
 class OffscreenRenderer:
     """Renders named cameras of one model into numpy arrays, creating the GL context on first use.
 
@@ -74,7 +134,7 @@ class OffscreenRenderer:
         self._model = model
         self._width = model.vis.global_.offwidth
         self._height = model.vis.global_.offheight
-        self._context: Any = None
+        self._shared: tuple[str, _SharedContext] | None = None
         self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 10)
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -84,13 +144,12 @@ class OffscreenRenderer:
         self._near = model.vis.map.znear * extent
         self._far = model.vis.map.zfar * extent
 
-    def _ensure_context(self) -> None:
-        if self._context is not None:
-            return
-        self._context = _gl_context(self._width, self._height)
-        self._context.make_current()
-        self._mjr = mujoco.MjrContext(self._model, mujoco.mjtFontScale.mjFONTSCALE_150)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._mjr)
+    def _context(self) -> _SharedContext:
+        if self._shared is None:
+            self._shared = _acquire(self._model)
+        context = self._shared[1]
+        context.gl.make_current()
+        return context
 
     def render(
         self, data: mujoco.MjData, camera_id: int, size: int, depth: bool = False
@@ -102,8 +161,7 @@ class OffscreenRenderer:
         """
         if size > min(self._width, self._height):
             raise ValueError(f"size {size} exceeds the offscreen buffer {self._width}x{self._height}")
-        self._ensure_context()
-        self._context.make_current()
+        mjr = self._context().mjr
         self._camera.fixedcamid = camera_id
         mujoco.mjv_updateScene(
             self._model,
@@ -115,10 +173,10 @@ class OffscreenRenderer:
             self._scene,
         )
         viewport = mujoco.MjrRect(0, 0, size, size)
-        mujoco.mjr_render(viewport, self._scene, self._mjr)
+        mujoco.mjr_render(viewport, self._scene, mjr)
         rgb = np.empty((size, size, 3), dtype=np.uint8)
         zbuf = np.empty((size, size), dtype=np.float32) if depth else None
-        mujoco.mjr_readPixels(rgb, zbuf, viewport, self._mjr)
+        mujoco.mjr_readPixels(rgb, zbuf, viewport, mjr)
         rgb = np.ascontiguousarray(rgb[::-1])
         if zbuf is None:
             return rgb, None
@@ -128,8 +186,6 @@ class OffscreenRenderer:
 
     def close(self) -> None:
         """Free the GL resources explicitly (OSMesa raises in ``__del__`` at interpreter exit otherwise)."""
-        if self._context is not None:
-            self._context.make_current()
-            self._mjr.free()
-            self._context.free()
-            self._context = None
+        if self._shared is not None:
+            _release(*self._shared)
+            self._shared = None

@@ -184,6 +184,30 @@ def test_state_track_render_reuses_its_frame_until_the_scene_changes() -> None:
     env.close()
 
 
+def test_envs_with_the_same_scene_share_one_gl_context_and_render_as_alone() -> None:
+    """Sub-envs of one environment draw from one MjrContext (made once, freed with the last of them); other
+    bowls get their own, and a shared context's frames are those of an env rendered alone."""
+    from gym_scan import rendering
+
+    def front(env) -> tuple[np.ndarray, np.ndarray]:
+        obs, _ = env.reset(seed=4)
+        return obs["pixels"]["front"], obs["depth"]
+
+    a, b, other = (gym.make("ScanPickPlace-v0", env_index=i, image_size=32) for i in (0, 0, 1))
+    shared_a, shared_b, other_frame = front(a), front(b), front(other)
+    (key, context), (other_key, _) = a.unwrapped.renderer._shared, other.unwrapped.renderer._shared
+    assert b.unwrapped.renderer._shared[1] is context and other_key != key
+    assert all(np.array_equal(x, y) for x, y in zip(shared_a, shared_b, strict=True))
+    assert not np.array_equal(shared_a[0], other_frame[0])
+    users = context.users  # 2, or more if an earlier test left an env of this scene open
+    for env in (a, b, other):
+        env.close()
+    assert context.users == users - 2 and (key in rendering._shared) == (users > 2)
+    alone = gym.make("ScanPickPlace-v0", env_index=0, image_size=32)
+    assert all(np.array_equal(x, y) for x, y in zip(front(alone), shared_a, strict=True))
+    alone.close()
+
+
 @pytest.mark.parametrize("context", ["forkserver", "spawn"])
 def test_async_vector_env_renders_in_workers(context: str) -> None:
     envs = gym.vector.AsyncVectorEnv(

@@ -262,3 +262,34 @@ def test_videos_per_env_flag_is_split_from_lerobot_evals_and_checked(tmp_path: P
         split_flag(["--videos-per-env=-1"])
     args = ["--policy-path", str(tmp_path), "--demo-root", str(tmp_path), "--videos-per-env", "-1"]
     assert main(args) == 2 and "--videos-per-env must be >= 0, not -1" in capsys.readouterr().err
+
+
+def test_lerobot_eval_parses_the_same_config_without_reading_help_text(monkeypatch, tmp_path: Path) -> None:
+    """The eval wrapper skips draccus' help-text search (most of the flag parse): the parsed config is the
+    same and the search does not run; with ``--help`` on the command line nothing is patched."""
+    from draccus.wrappers import docstring
+    from lerobot.configs import parser
+    from lerobot.configs.eval import EvalPipelineConfig
+
+    import lerobot_scan
+    from lerobot_scan.protocol.eval_videos import help_text_only_for_help
+
+    def parsed(cfg: EvalPipelineConfig) -> EvalPipelineConfig:
+        return cfg
+
+    lerobot_scan.register()
+    # output_dir fixed: its default names the second the config was parsed
+    argv = ["--policy.path=checkpoints/scan_pp_state", "--env.type=scan", f"--output_dir={tmp_path}"]
+    monkeypatch.setattr("sys.argv", ["lerobot-eval", *argv])
+    searched: list[tuple] = []
+    original = docstring.get_attribute_docstring
+    monkeypatch.setattr(docstring, "get_attribute_docstring", lambda *a: searched.append(a) or original(*a))
+    plain = parser.wrap()(parsed)()
+    assert searched
+    searched.clear()
+    with help_text_only_for_help(argv):
+        fast = parser.wrap()(parsed)()
+    assert not searched and fast == plain
+    with help_text_only_for_help([*argv, "--help"]):
+        docstring.get_attribute_docstring(EvalPipelineConfig, "seed")
+    assert searched

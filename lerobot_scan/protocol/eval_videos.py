@@ -6,6 +6,10 @@ rendered and encoded, although `eval_policy_all` takes any number. In the state 
 than half of a meta-test's time (`benchmarks/eval.py`: 18.8 of 34.6 s), so `scan-fewshot-eval` runs
 `lerobot-eval` through this and records a few videos per environment unless asked for more. Everything else
 is LeRobot's own `lerobot-eval`, flag for flag.
+
+It also skips draccus' search of every config class's source for its fields' help text unless ``-h`` or
+``--help`` is on the command line: that search is most of the ~1.1 s `lerobot-eval` spends parsing its
+flags (`benchmarks/eval.py`), paid once per process, and the text is only printed by ``--help``.
 """
 
 from __future__ import annotations
@@ -37,6 +41,29 @@ def videos_per_env(videos: int) -> Iterator[None]:
         lerobot_eval.eval_policy_all = original
 
 
+@contextmanager
+def help_text_only_for_help(argv: list[str]) -> Iterator[None]:
+    """Within the block, draccus reads the fields' help text from source only if ``argv`` asks for help."""
+    if "-h" in argv or "--help" in argv:
+        yield
+        return
+    from draccus.wrappers import docstring
+
+    original = docstring.get_attribute_docstring
+    docstring.get_attribute_docstring = lambda *_: docstring.AttributeDocString()
+    try:
+        yield
+    finally:
+        docstring.get_attribute_docstring = original
+
+
+@contextmanager
+def as_scan_eval(videos: int, argv: list[str]) -> Iterator[None]:
+    """`lerobot-eval` as `scan-fewshot-eval` runs it: ``videos`` per environment, help text on demand."""
+    with videos_per_env(videos), help_text_only_for_help(argv):
+        yield
+
+
 def split_flag(argv: list[str]) -> tuple[int, list[str]]:
     """The videos per environment (LeRobot's 10 if not given) and the flags left for `lerobot-eval`."""
     videos, rest = LEROBOT_DEFAULT, []
@@ -56,7 +83,7 @@ def main() -> None:
 
     videos, rest = split_flag(sys.argv[1:])
     sys.argv = ["lerobot-eval", *rest]
-    with videos_per_env(videos):
+    with as_scan_eval(videos, rest):
         lerobot_eval.main()
 
 
