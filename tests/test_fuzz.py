@@ -88,3 +88,9 @@ def test_select_action_refuses_non_finite_or_misshaped_inputs() -> None:
         with pytest.raises(ValueError, match="non-finite|must be"):
             policy.select_action(batch)
         policy.reset()
+    # Finite inputs whose sum overflows pass: a non-finite sum only triggers the element-wise check.
+    huge = {"observation.state": torch.full((2, 4), 3e38), cfg.env_state_key: torch.zeros(2, env_dim)}
+    policy.check_inputs(huge)
+    huge["observation.state"][0, 0] = float("-inf")  # the element-wise check finds it
+    with pytest.raises(ValueError, match="non-finite"):
+        policy.check_inputs(huge)

@@ -297,7 +297,9 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             x, shape = batch[key], tuple(feature.shape)
             if x.ndim != len(shape) + 1 or (len(shape) == 1 and x.shape[1:] != shape):
                 raise ValueError(f"{key} must be (B, {', '.join(map(str, shape))}); got {tuple(x.shape)}.")
-            if x.is_floating_point() and not torch.isfinite(x).all():
+            # A finite sum means every element is finite (one reduction; isfinite() is four passes over
+            # the images, ~9 % of an image policy's step); only a non-finite sum needs the element check.
+            if x.is_floating_point() and not torch.isfinite(x.sum()) and not torch.isfinite(x).all():
                 raise ValueError(f"{key} holds non-finite values (NaN or inf).")
 
     # Demonstrations.
