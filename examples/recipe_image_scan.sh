@@ -14,7 +14,8 @@
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
 # Knobs: TYPE (policy type, scan by default), TASK, OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
-# lerobot-eval batch), WATCH=1 (validate while training), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
+# lerobot-eval batch), WATCH=1 (validate while training), VAL_LAST (validate and choose among the last N
+# checkpoints, 4 by default, as the EMA runs of results/image_track/ chose; 0 = all), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
 # saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default), CUBES
 # (random, the default: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into
 # its own playout folder; split: the split's colour; the demos keep the split's colours either way),
@@ -43,6 +44,7 @@ EMA=${EMA:-0.999}  # >0: train an EMA of the weights and evaluate it (0: the tra
 TRIALS=${TRIALS:-20}
 CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
+VAL_LAST=${VAL_LAST:-4}
 EXTRA=${EXTRA:-}
 HUE=${HUE:-0}
 TASK_BATCHES=${TASK_BATCHES:-1}
@@ -91,12 +93,13 @@ validate() {
   need_datasets $DATA/${TASK}_base_ur5e $DATA/${TASK}_novel_ur5e
   local val="$BIN/scan-checkpoint-eval --train-dir $OUT/train --task $GYM_ID \
     --set base=$DATA/${TASK}_base_ur5e:$BASE_VAL --set novel=$DATA/${TASK}_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 --batch-size 3"
+  local last=(); if [ "$VAL_LAST" != 0 ]; then last=(--last "$VAL_LAST"); fi
   if [ -n "${WATCH:-}" ]; then
-    $val --watch --until-step "$STEPS"
+    $val --watch --until-step "$STEPS"; last=()  # every checkpoint was evaluated as it came
   else
-    $val --workers 2
+    $val --workers 2 "${last[@]}"
   fi
-  if [ "$EMA" != 0 ]; then $val --workers 2 --trained-weights; fi
+  if [ "$EMA" != 0 ]; then $val --workers 2 --trained-weights "${last[@]}"; fi
 }
 
 test_best() {

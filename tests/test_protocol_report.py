@@ -186,6 +186,40 @@ def test_chosen_checkpoint_refuses_a_selection_that_skipped_a_checkpoint(tmp_pat
         chosen_checkpoint(tmp_path)
 
 
+def test_checkpoint_eval_last_n_chooses_among_the_newest_only(tmp_path: Path, monkeypatch) -> None:
+    """--last 2 evaluates the two newest finished checkpoints, chooses the better of them even where an
+    older one scored higher, and records the rule, so a checkpoint finished later makes the choice stale."""
+    from lerobot_scan.protocol import checkpoints
+
+    for step in (1000, 2000, 3000, 4000):
+        state = tmp_path / "checkpoints" / f"{step:06d}" / "training_state"
+        state.mkdir(parents=True)
+        (state / "training_step.json").write_text(json.dumps({"step": step}))
+    score = {1000: 1.0, 2000: 0.9, 3000: 0.7, 4000: 0.5}  # the oldest is the best, and not a candidate
+    evaluated: list[int] = []
+
+    def evaluate(args, step: int, checkpoint: Path) -> dict:
+        evaluated.append(step)
+        result = {"success_mean": score[step], "success_std": 0.0, "stage_success_mean": [score[step]]}
+        return {"step": step, "states": step, "sets": {"base": result}}
+
+    monkeypatch.setattr(checkpoints, "check_checkpoint", lambda path: None)
+    monkeypatch.setattr(checkpoints, "evaluate", evaluate)
+    monkeypatch.setattr(checkpoints, "plot_curve", lambda *a: None)
+    argv = [f"--train-dir={tmp_path}", f"--set=base={tmp_path}:0", "--last=2"]
+    assert checkpoints.main(argv) == 0 and evaluated == [3000, 4000]
+    best = json.loads((tmp_path / "val" / "best.json").read_text())
+    assert best == {"step": 3000, "checkpoint": "checkpoints/003000", "steps": [3000, 4000], "last": 2}
+    assert checkpoints.chosen_checkpoint(tmp_path)[0] == 3000
+    state = tmp_path / "checkpoints" / "005000" / "training_state"
+    state.mkdir(parents=True)
+    (state / "training_step.json").write_text(json.dumps({"step": 5000}))
+    with pytest.raises(ValueError, match=r"not the last 2 finished checkpoints \[4000, 5000\]"):
+        checkpoints.chosen_checkpoint(tmp_path)
+    with pytest.raises(SystemExit):
+        checkpoints.main([*argv, "--watch"])
+
+
 def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path) -> None:
     """summarize_eval_info records each trial's outcome; tools/paired_trials.py counts the four outcomes on
     the first common trials and refuses runs whose trial i is not the same scene."""

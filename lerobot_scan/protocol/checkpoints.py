@@ -8,7 +8,9 @@ measures fitting, and a subset of novel environments, which measures generalisat
 vs training states) to ``<train-dir>/val/curve.json`` and ``curve.png``, and the best checkpoint by the first
 set's success (ties: its stage success, then the other sets') to ``best.json`` with the steps it chose
 from, written only when every finished checkpoint has been evaluated. ``--watch`` keeps evaluating
-new checkpoints while the training runs, until the one of ``--until-step`` is done. ``--trained-weights``
+new checkpoints while the training runs, until the one of ``--until-step`` is done; ``--last N`` evaluates
+and chooses among the newest N finished checkpoints only (the recipes choose among the last 4: the EMA's
+early checkpoints are not candidates, and each costs a validation). ``--trained-weights``
 evaluates an EMA run's trained weights instead of their average, into ``<train-dir>/val_trained/``, so one
 run gives both curves (it chooses nothing: the recipes read ``val/best.json``).
 
@@ -66,10 +68,13 @@ def chosen_checkpoint(train_dir: Path) -> tuple[int, Path]:
         raise FileNotFoundError(f"No {path}: run scan-checkpoint-eval on {train_dir} first.")
     best = json.loads(path.read_text())
     done = [step for step, _ in finished_checkpoints(train_dir)]
-    if not set(done) <= set(best.get("steps", [])):
+    last = best.get("last")  # chosen among the newest `last` finished checkpoints (--last)
+    required = done[-last:] if last else done
+    if not set(required) <= set(best.get("steps", [])):
+        which = f"the last {last} finished checkpoints" if last else "every finished checkpoint"
         raise ValueError(
-            f"{path} chose among steps {best.get('steps', '(not recorded)')}, not every finished "
-            f"checkpoint {done}: rerun scan-checkpoint-eval."
+            f"{path} chose among steps {best.get('steps', '(not recorded)')}, not {which} {required}: "
+            "rerun scan-checkpoint-eval."
         )
     return int(best["step"]), train_dir / best["checkpoint"]
 
@@ -120,6 +125,12 @@ def best_row(rows: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
     return max(rows, key=key)
 
 
+def chosen_among(rows: dict[int, dict[str, Any]], candidates: list[tuple[int, Path]] | None) -> list[dict]:
+    """The curve's rows a choice is made among: the candidates' (--last), else every evaluated step's."""
+    steps = [step for step, _ in candidates] if candidates else sorted(rows)
+    return [rows[step] for step in steps if step in rows]
+
+
 def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     import matplotlib
 
@@ -161,6 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trained-weights", action="store_true",
                    help="an EMA run's trained weights, not their average (to val_trained/)")  # fmt: skip
     p.add_argument("--scenes", default="pair", choices=list(SCENE_MODES), help="as in scan-fewshot-eval")
+    p.add_argument("--last", type=int, default=None,
+                   help="evaluate and choose among the newest N finished checkpoints only")  # fmt: skip
     p.add_argument("--watch", action="store_true", help="keep evaluating new checkpoints")
     p.add_argument("--until-step", type=int, default=None, help="with --watch: stop after this step")
     p.add_argument("--poll-s", type=float, default=60.0)
@@ -180,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if not args.set:
         parser.error("--set is required (unless --chosen)")
+    if args.last is not None and (args.last < 1 or args.watch):
+        parser.error("--last takes N >= 1 and does not go with --watch (every new checkpoint is the newest)")
     names = [name for name, _, _ in args.set]
     finished = finished_checkpoints(args.train_dir)
     try:  # the sets' demos against the newest checkpoint, before any lerobot-eval starts
@@ -199,13 +214,14 @@ def main(argv: list[str] | None = None) -> int:
               f"{curve.get('scenes', 'shared')}, not {args.scenes}.", file=sys.stderr)  # fmt: skip
         return 2
     rows = {r["step"]: r for r in curve["rows"]}
+    candidates = finished[-args.last :] if args.last else None
     while True:
-        for step, checkpoint in finished_checkpoints(args.train_dir):
+        for step, checkpoint in candidates or finished_checkpoints(args.train_dir):
             if step in rows:
                 continue
             rows[step] = evaluate(args, step, checkpoint)
             ordered = [rows[s] for s in sorted(rows)]
-            best = best_row(ordered, names)
+            best = best_row(chosen_among(rows, candidates), names)
             payload = {"task": args.task, "shots": args.shots, "episodes_per_env": args.episodes_per_env,
                        "seed": args.seed, "scenes": args.scenes, "trained_weights": args.trained_weights,
                        "sets": {n: {"demo_root": str(r), "env_indices": e}
@@ -227,12 +243,14 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    best = best_row([rows[s] for s in sorted(rows)], names)
-    # Written once every finished checkpoint is evaluated, naming them: an interrupted selection leaves none.
-    write_json_atomic(
-        val / "best.json",
-        {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}", "steps": sorted(rows)},
-    )
+    best = best_row(chosen_among(rows, candidates), names)
+    # Written once every candidate is evaluated, naming them: an interrupted selection leaves none.
+    choice = {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}"}
+    if candidates:
+        choice |= {"steps": [step for step, _ in candidates], "last": args.last}
+    else:
+        choice["steps"] = sorted(rows)
+    write_json_atomic(val / "best.json", choice)
     print(f"[scan-checkpoint-eval] best step {best['step']}; curve: {curve_path}")
     return 0
 
