@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import itertools
 
 import gymnasium as gym
@@ -203,6 +204,13 @@ def test_envs_with_the_same_scene_share_one_gl_context_and_render_as_alone() -> 
     for env in (a, b, other):
         env.close()
     assert context.users == users - 2 and (key in rendering._shared) == (users > 2)
+    dropped = gym.make("ScanPickPlace-v0", env_index=1, image_size=32)
+    front(dropped)
+    context = dropped.unwrapped.renderer._shared[1]
+    users = context.users
+    del dropped  # never closed: collected, it still gives its share back
+    gc.collect()
+    assert context.users == users - 1
     alone = gym.make("ScanPickPlace-v0", env_index=0, image_size=32)
     assert all(np.array_equal(x, y) for x, y in zip(front(alone), shared_a, strict=True))
     alone.close()
