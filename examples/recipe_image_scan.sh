@@ -15,7 +15,7 @@
 # Knobs: TYPE (policy type, scan by default), TASK, OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
 # lerobot-eval batch), WATCH=1 (validate while training), VAL_LAST (validate and choose among the last N
-# checkpoints, 4 by default, as the EMA runs of results/image_track/ chose; 0 = all), EXTRA (lerobot-train flags), HUE (e.g. 0.15: hue and
+# checkpoints, 4 by default, as the EMA runs of results/image_track/ chose; 0 = all), EXTRA (lerobot-train flags), SEED (lerobot-train's, 1: every run so far), HUE (e.g. 0.15: hue and
 # saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default), CUBES
 # (random, the default: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into
 # its own playout folder; split: the split's colour; the demos keep the split's colours either way),
@@ -46,6 +46,7 @@ CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
 VAL_LAST=${VAL_LAST:-4}
 EXTRA=${EXTRA:-}
+SEED=${SEED:-1}
 HUE=${HUE:-0}
 TASK_BATCHES=${TASK_BATCHES:-1}
 AUG=()
@@ -82,7 +83,7 @@ train() {
       --policy.ema_decay="$EMA" "${AUG[@]}" $EXTRA \
       --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e \
       --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
-      --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed=1 \
+      --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
       --output_dir=$OUT/train
   fi
 }
