@@ -136,7 +136,7 @@ class OffscreenRenderer:
         self._width = model.vis.global_.offwidth
         self._height = model.vis.global_.offheight
         self._shared: tuple[str, _SharedContext] | None = None
-        self._release: weakref.finalize | None = None  # also run if the renderer is dropped unclosed
+        self._finalizer: weakref.finalize | None = None  # _release, also run if dropped unclosed
         self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 10)
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -149,8 +149,8 @@ class OffscreenRenderer:
     def _context(self) -> _SharedContext:
         if self._shared is None:
             self._shared = _acquire(self._model)
-            self._release = weakref.finalize(self, _release, *self._shared)
-            self._release.atexit = False  # GL teardown at interpreter exit raises on OSMesa
+            self._finalizer = weakref.finalize(self, _release, *self._shared)
+            self._finalizer.atexit = False  # GL teardown at interpreter exit raises on OSMesa
         context = self._shared[1]
         context.gl.make_current()
         return context
@@ -190,6 +190,6 @@ class OffscreenRenderer:
 
     def close(self) -> None:
         """Free the GL resources explicitly (OSMesa raises in ``__del__`` at interpreter exit otherwise)."""
-        if self._release is not None:
-            self._release()  # once: a finalizer runs at most once
-            self._shared = self._release = None
+        if self._finalizer is not None:
+            self._finalizer()  # _release, once: a finalizer runs at most once
+            self._shared = self._finalizer = None

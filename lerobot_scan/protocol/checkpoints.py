@@ -125,10 +125,9 @@ def best_row(rows: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
     return max(rows, key=key)
 
 
-def chosen_among(rows: dict[int, dict[str, Any]], candidates: list[tuple[int, Path]] | None) -> list[dict]:
-    """The curve's rows a choice is made among: the candidates' (--last), else every evaluated step's."""
-    steps = [step for step, _ in candidates] if candidates else sorted(rows)
-    return [rows[step] for step in steps if step in rows]
+def candidate_steps(rows: dict[int, dict[str, Any]], candidates: list[tuple[int, Path]] | None) -> list[int]:
+    """The steps a choice is made among: the candidates' (--last), else every evaluated one."""
+    return [step for step, _ in candidates] if candidates else sorted(rows)
 
 
 def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
@@ -221,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             rows[step] = evaluate(args, step, checkpoint)
             ordered = [rows[s] for s in sorted(rows)]
-            best = best_row(chosen_among(rows, candidates), names)
+            best = best_row([rows[s] for s in candidate_steps(rows, candidates) if s in rows], names)
             payload = {"task": args.task, "shots": args.shots, "episodes_per_env": args.episodes_per_env,
                        "seed": args.seed, "scenes": args.scenes, "trained_weights": args.trained_weights,
                        "sets": {n: {"demo_root": str(r), "env_indices": e}
@@ -243,14 +242,11 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    best = best_row(chosen_among(rows, candidates), names)
+    steps = candidate_steps(rows, candidates)
+    best = best_row([rows[s] for s in steps], names)
     # Written once every candidate is evaluated, naming them: an interrupted selection leaves none.
-    choice = {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}"}
-    if candidates:
-        choice |= {"steps": [step for step, _ in candidates], "last": args.last}
-    else:
-        choice["steps"] = sorted(rows)
-    write_json_atomic(val / "best.json", choice)
+    choice = {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}", "steps": steps}
+    write_json_atomic(val / "best.json", choice | ({"last": args.last} if candidates else {}))
     print(f"[scan-checkpoint-eval] best step {best['step']}; curve: {curve_path}")
     return 0
 
