@@ -11,8 +11,10 @@
 # (results/image_track/). Every step resumes; a DATA folder collected with other knobs is refused, not reused.
 # Every method of the paper trains on the same recipe (TYPE=scan|bc|taskemb|tanet|metabc: the same data,
 # steps, knobs and checkpoint choice; meta-BC as DAML, the different-expert variant). Run it whole, or one step:
-#   bash examples/recipe_image_scan.sh [collect|train|validate|test|all]
-# Knobs: TYPE (policy type, scan by default), TASK, OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
+#   bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune]
+# Knobs: TYPE (policy type, scan by default), TASK, DEMOS (the demos' arm: ur5e, the different expert, by
+# default; panda: the same expert, whose demos carry the agent's own actions, so `finetune` can run the
+# paper's fine-tuned rows: every novel env's K demos, 100 steps at lr 2e-5, then its meta-test), OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
 # lerobot-eval batch), WATCH=1 (validate while training), VAL_LAST (validate and choose among the last N
 # checkpoints, 4 by default, as the EMA runs of results/image_track/ chose; 0 = all), EXTRA (lerobot-train flags), SEED (lerobot-train's, 1: every run so far), HUE (e.g. 0.15: hue and
@@ -35,9 +37,14 @@ CUBES=${CUBES:-random}
 SUFFIX=$([ "$CUBES" = split ] || echo "_${CUBES}_cubes")
 PLAYOUTS=$DATA/${TASK}_base_panda_dart$SUFFIX PLAYOUT_ID=local/scan_${TASK}_base_panda_dart$SUFFIX
 TYPE=${TYPE:-scan}
-case "$TYPE" in scan|bc|taskemb|tanet) TYPE_ARGS=() ;; metabc) TYPE_ARGS=(--policy.algorithm=daml) ;;
+DEMOS=${DEMOS:-ur5e}
+case "$DEMOS" in ur5e|panda) ;; *) echo "DEMOS must be ur5e or panda, not $DEMOS" >&2; exit 2 ;; esac
+# meta-BC adapts on the demos' actions: DAML learns a loss for another arm's demos, MAML clones the same arm's.
+case "$TYPE/$DEMOS" in scan/*|bc/*|taskemb/*|tanet/*) TYPE_ARGS=() ;; metabc/ur5e) TYPE_ARGS=(--policy.algorithm=daml) ;;
+  metabc/panda) TYPE_ARGS=(--policy.algorithm=maml) ;;
   *) echo "TYPE must be scan, bc, taskemb, tanet or metabc, not $TYPE" >&2; exit 2 ;; esac
-OUT=${OUT:-outputs/images/${TYPE}_$TASK}
+SAME=$([ "$DEMOS" = ur5e ] || echo "_same")  # same-expert runs get folders of their own
+OUT=${OUT:-outputs/images/${TYPE}_$TASK$SAME}
 STEPS=${STEPS:-8000}
 EPISODES=${EPISODES:-10}
 EMA=${EMA:-0.999}  # >0: train an EMA of the weights and evaluate it (0: the trained weights; see above)
@@ -65,14 +72,14 @@ collect() {
   # position per episode; clean UR5e demos of the base envs (training) and of the novel envs (meta-test).
   $COLLECT --split base --robot panda --episodes-per-env "$EPISODES" --seed 0 --action-noise 0.01 \
     --gripper-flip 0.01 --cube-colours "$CUBES" --root "$PLAYOUTS" --repo-id "$PLAYOUT_ID"
-  $COLLECT --split base --robot ur5e --episodes-per-env 6 --seed 0 \
-    --root $DATA/${TASK}_base_ur5e --repo-id local/scan_${TASK}_base_ur5e
-  $COLLECT --split novel --robot ur5e --episodes-per-env 6 --seed 100 \
-    --root $DATA/${TASK}_novel_ur5e --repo-id local/scan_${TASK}_novel_ur5e
+  $COLLECT --split base --robot "$DEMOS" --episodes-per-env 6 --seed 0 \
+    --root $DATA/${TASK}_base_$DEMOS --repo-id local/scan_${TASK}_base_$DEMOS
+  $COLLECT --split novel --robot "$DEMOS" --episodes-per-env 6 --seed 100 \
+    --root $DATA/${TASK}_novel_$DEMOS --repo-id local/scan_${TASK}_novel_$DEMOS
 }
 
 train() {
-  need_datasets "$PLAYOUTS" $DATA/${TASK}_base_ur5e
+  need_datasets "$PLAYOUTS" $DATA/${TASK}_base_$DEMOS
   local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$last" ]; then
     $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
@@ -81,7 +88,7 @@ train() {
     $BIN/lerobot-train --policy.type="$TYPE" "${TYPE_ARGS[@]}" --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
       --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 \
       --policy.ema_decay="$EMA" "${AUG[@]}" $EXTRA \
-      --policy.demo_root=$DATA/${TASK}_base_ur5e --policy.demo_repo_id=local/scan_${TASK}_base_ur5e \
+      --policy.demo_root=$DATA/${TASK}_base_$DEMOS --policy.demo_repo_id=local/scan_${TASK}_base_$DEMOS \
       --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
       --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
       --output_dir=$OUT/train
@@ -91,9 +98,9 @@ train() {
 validate() {
   # Checkpoint choice on base envs (held-out seeds) beside generalisation on novel validation envs, for the
   # evaluated weights (val/); with the EMA on, the same checkpoints' trained weights too (val_trained/).
-  need_datasets $DATA/${TASK}_base_ur5e $DATA/${TASK}_novel_ur5e
+  need_datasets $DATA/${TASK}_base_$DEMOS $DATA/${TASK}_novel_$DEMOS
   local val="$BIN/scan-checkpoint-eval --train-dir $OUT/train --task $GYM_ID \
-    --set base=$DATA/${TASK}_base_ur5e:$BASE_VAL --set novel=$DATA/${TASK}_novel_ur5e:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 --batch-size 3"
+    --set base=$DATA/${TASK}_base_$DEMOS:$BASE_VAL --set novel=$DATA/${TASK}_novel_$DEMOS:$NOVEL_VAL --shots 5 --episodes-per-env 3 --seed 2000 --batch-size 3"
   local last=(); if [ "$VAL_LAST" != 0 ]; then last=(--last "$VAL_LAST"); fi
   if [ -n "${WATCH:-}" ]; then
     $val --watch --until-step "$STEPS"; last=()  # every checkpoint was evaluated as it came
@@ -103,19 +110,38 @@ validate() {
   if [ "$EMA" != 0 ]; then $val --workers 2 --trained-weights "${last[@]}"; fi
 }
 
+chosen_checkpoint() {
+  # The pretrained_model folder of the checkpoint `validate` chose (an error if it skipped one).
+  local chosen
+  chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train" --chosen) || return  # $(...) ignores set -e
+  echo "${chosen#* }/pretrained_model"
+}
+
 test_best() {
   # All 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and K = 1 at
   # CONTROL_TRIALS per env, at the checkpoint `validate` chose. BATCH trials of an env step together.
-  need_datasets $DATA/${TASK}_novel_ur5e
-  local ckpt chosen  # the checkpoint `validate` chose (an error if it skipped one)
-  chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train" --chosen)
-  ckpt=${chosen#* }/pretrained_model
-  local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --task $GYM_ID --demo-root $DATA/${TASK}_novel_ur5e \
+  need_datasets $DATA/${TASK}_novel_$DEMOS
+  local ckpt; ckpt=$(chosen_checkpoint)
+  local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --task $GYM_ID --demo-root $DATA/${TASK}_novel_$DEMOS \
     --env-indices all --workers 2 --batch-size $BATCH --render-size 64"
-  $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_ur5e
+  $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_$DEMOS
   if [ "$TYPE" = bc ]; then return; fi  # BC reads no demos: the swap and K = 1 would repeat its K = 5
-  $run_eval --shots 5 --episodes-per-env "$CONTROL_TRIALS" --swap-demos --output-dir $OUT/test_ur5e_swapped
-  $run_eval --shots 1 --episodes-per-env "$CONTROL_TRIALS" --output-dir $OUT/test_ur5e_k1
+  $run_eval --shots 5 --episodes-per-env "$CONTROL_TRIALS" --swap-demos --output-dir $OUT/test_${DEMOS}_swapped
+  $run_eval --shots 1 --episodes-per-env "$CONTROL_TRIALS" --output-dir $OUT/test_${DEMOS}_k1
+}
+
+finetune() {
+  # The fine-tuned rows: the chosen checkpoint fine-tuned on each novel env's K = 5 and K = 1 demos, then
+  # meta-tested there on TRIALS trials (scan-finetune-eval; the paper's lr 2e-5, 100 steps).
+  if [ "$DEMOS" != panda ]; then
+    echo "finetune needs the same expert's demos (DEMOS=panda): the UR5e demos carry another arm's actions" >&2
+    exit 2
+  fi
+  need_datasets $DATA/${TASK}_novel_$DEMOS
+  local ckpt; ckpt=$(chosen_checkpoint)
+  $BIN/scan-finetune-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$DEMOS \
+    --shots 5 1 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --batch-size "$BATCH" \
+    --render-size 64 --output-dir $OUT/test_${DEMOS}_finetuned
 }
 
 case "${1:-all}" in
@@ -123,6 +149,7 @@ case "${1:-all}" in
   train) train ;;
   validate) validate ;;
   test) test_best ;;
+  finetune) finetune ;;
   all) collect; train; validate; test_best ;;
-  *) echo "usage: bash examples/recipe_image_scan.sh [collect|train|validate|test|all]" >&2; exit 2 ;;
+  *) echo "usage: bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune]" >&2; exit 2 ;;
 esac

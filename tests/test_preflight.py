@@ -190,6 +190,30 @@ def test_image_recipe_refuses_an_unknown_policy_type(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_image_recipe_same_expert_knob(tmp_path):
+    """DEMOS picks the demos' arm: an unknown arm stops the recipe in one line; DEMOS=panda reads the Panda
+    demos (the folder it names when they were never collected); `finetune` refuses the other arm's demos,
+    whose actions are not the agent's, before it reads anything."""
+    recipe = str(ROOT / "examples" / "recipe_image_scan.sh")
+
+    def run(step: str, **knobs: str) -> subprocess.CompletedProcess:
+        env = {**os.environ, "OUT": str(tmp_path / "out"), **knobs}
+        return subprocess.run(["bash", recipe, step], env=env, capture_output=True, text=True, timeout=60)
+
+    bad = run("train", DEMOS="kuka")
+    assert bad.returncode == 2 and bad.stderr == "DEMOS must be ur5e or panda, not kuka\n"
+    data = tmp_path / "none"
+    (data / "pp_base_panda_dart_random_cubes" / "meta").mkdir(parents=True)
+    (data / "pp_base_panda_dart_random_cubes" / "meta" / "info.json").write_text("{}")
+    same = run("train", DEMOS="panda", DATA=str(data))
+    assert same.returncode == 2 and f"{data}/pp_base_panda is not a collected dataset" in same.stderr
+    other = run("finetune", DEMOS="ur5e", DATA=str(data))
+    assert other.returncode == 2 and other.stderr.startswith(
+        "finetune needs the same expert's demos (DEMOS=panda)"
+    )
+    assert not (tmp_path / "out").exists()
+
+
 def test_recipes_stop_before_training_on_data_collected_with_other_knobs(tmp_path):
     """`train` on a DATA folder collected with other knobs (here 1 playout of 1 env, where the recipe's are
     250 of each of 4): gym-scan-collect --check names what differs in one line, exit 2, before lerobot-train
