@@ -127,6 +127,9 @@ def test_train_then_eval(collected, tmp_path):
     robust = json.loads((robust_dir / "results.json").read_text())
     assert set(robust["success"]["scan"]) == {"0", "1"} and (robust_dir / "results.png").exists()
     assert set(robust["per_env"]["scan"]["1"]) == {"0", "1"} and robust["env_indices"] == [0, 1]
+    provenance = robust["policies"]["scan"]  # what each curve was measured with, as every results.json has
+    assert (provenance["policy_type"], provenance["demo_robot"]) == ("scan", "ur5e")
+    assert provenance["fine_tuned"] is False and provenance["checkpoint_step"] is not None
     episodes = [json.loads(line) for line in (robust_dir / "demos/sub1/meta/scan_episodes.jsonl").open()]
     assert [(e["suboptimal"], e["detours"]) for e in episodes] == [(True, 3), (True, 3)]  # K = 1 per env
     # The length bias is recorded: n = 0 has only optimal demos, n = K only (longer) sub-optimal ones.

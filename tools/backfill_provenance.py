@@ -12,6 +12,10 @@ that are not in the repo (outputs/). The rules read those paths once, here, so n
 - ema: True for runs of an ``*_ema`` output folder that evaluated the average (every EMA run lives in one);
 - train_dataset: None (the training command is in each results README), fine_tuned: False (none was).
 
+`scan-robustness` results (several policies, no ``policy_path``) get ``policies``: each curve's name is the
+shipped checkpoint it ran (``checkpoints/<name>_<task>_image``, every such run so far; their READMEs give the
+commands), with ``demo_robot`` the results' ``robot``.
+
 Only missing fields are filled (a field added later reaches files that have the others); each file filled gets
 ``"provenance_backfilled": true``; a file that has every field is left alone.
 
@@ -55,6 +59,16 @@ def inferred(results: dict) -> dict:
     return {key: fields.get(key) for key in FIELDS}
 
 
+def robustness_policies(results: dict) -> dict:
+    task = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}[results["task"]]
+    policies = {}
+    for name in results["success"]:
+        shipped = ROOT / "checkpoints" / f"{name}_{task}_image" / PROVENANCE_FILE
+        fields = json.loads(shipped.read_text())  # a name with no shipped folder stops the backfill
+        policies[name] = {**{key: fields.get(key) for key in FIELDS}, "demo_robot": results["robot"]}
+    return policies
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("folder", type=Path)
@@ -62,6 +76,13 @@ def main(argv: list[str] | None = None) -> int:
     done = 0
     for path in sorted(args.folder.rglob("results.json")):
         results = json.loads(path.read_text())
+        if "demo_length" in results and "policies" not in results:  # scan-robustness's
+            write_json_atomic(
+                path, {**results, "policies": robustness_policies(results), "provenance_backfilled": True}
+            )
+            done += 1
+            print(f"{path}: policies {sorted(results['success'])}")
+            continue
         missing = [key for key in FIELDS if key not in results]
         if "policy_path" not in results or not missing:
             continue

@@ -6,7 +6,8 @@ For each n the command collects that demo set of every environment with `gym-sca
 every n, so only the number of sub-optimal demos changes) and evaluates every policy on it with
 `lerobot-eval` (`--workers` processes over the environments). Results: success per policy and n (mean and
 std over environments, and per environment) in `<output-dir>/results.json` and the curves in `results.png`.
-Finished pieces are reused on a rerun.
+Finished pieces are reused on a rerun. ``policies`` in results.json holds each policy's provenance
+(`lerobot_scan.protocol.provenance`: type, observation type, step, EMA, training data, demos' robot).
 
     scan-robustness --policy scan=ckpt/scan --policy tanet=ckpt/tanet --policy taskemb=ckpt/taskemb \\
         --env-indices 3,7,18,22 --episodes 20
@@ -25,6 +26,7 @@ from gym_scan.collect_plan import CollectError, parse_env_indices
 from gym_scan.dataset import mean_length, read_episode_metadata
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun, console_script, env_obs_type
 from lerobot_scan.protocol.preflight import check_checkpoint
+from lerobot_scan.protocol.provenance import result_provenance
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
 
 TASK_FLAGS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
@@ -126,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, Any] = {
         "task": args.task, "split": args.split, "env_indices": args.env_indices, "robot": args.robot,
         "k": args.k, "episodes": args.episodes, "seed": args.seed, "detours": args.detours, "demo_length": {},
-        "success": {}, "success_std": {}, "stage_success": {}, "per_env": {},
+        "success": {}, "success_std": {}, "stage_success": {}, "per_env": {}, "policies": {},
     }  # fmt: skip
     for n in range(args.k + 1):
         try:
@@ -140,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             "suboptimal": mean_length(metas, suboptimal=True),
         }
         for name, path in args.policy:
+            results["policies"].setdefault(name, result_provenance(path, demo_root, trained_weights=False))
             run = FewShotRun(
                 policy_path=path,
                 task=args.task,
