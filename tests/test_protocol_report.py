@@ -136,6 +136,27 @@ def test_scan_table_places_results_by_provenance_not_by_path(tmp_path: Path) -> 
     assert rows[("state", "differ", "scan")]["paper"] and not rows[("state", SETTINGS[2], "scan")]["paper"]
 
 
+def test_scan_table_keeps_the_first_training_seed_and_shows_the_others(tmp_path: Path) -> None:
+    """Runs of one cell from models trained with other seeds do not replace the cell's model (the lowest
+    seed; unknown counts as the recipes' 1), even with more trials; they stand beside it in the cell."""
+    from lerobot_scan.protocol.table import collect_rows, markdown
+
+    committed = Path(__file__).resolve().parent.parent / "results" / "state_track" / "pp" / "test_scan_ur5e"
+    results = json.loads((committed / "results.json").read_text())
+    more = {
+        **results["shots"]["5"],
+        "success_mean": 0.5,
+        "n_episodes": 10 * results["shots"]["5"]["n_episodes"],
+    }
+    write_json_atomic(tmp_path / "seed1" / "results.json", results)  # no train_seed: from before it was kept
+    write_json_atomic(tmp_path / "seed2" / "results.json", {**results, "train_seed": 2, "shots": {"5": more}})
+    (row,) = collect_rows(tmp_path)
+    cell = row["cells"]["pp_k5"]
+    assert cell["run"].endswith("seed1") and cell["success_mean"] == results["shots"]["5"]["success_mean"]
+    assert set(cell["other_seeds"]) == {"2"} and cell["other_seeds"]["2"]["success_mean"] == 0.5
+    assert "; seed 2: 50.00%" in markdown([row]) and not row["cells"]["pp_k1"]["other_seeds"]
+
+
 def test_scan_table_writes_table5_beside_table1_when_ablations_were_run(tmp_path: Path) -> None:
     """Ablations are no Table 1 cell but Table 5's rows, each with the paper's figure, the full model's
     row beside them; a swapped-demos run and another track without ablations make no row."""
@@ -262,10 +283,11 @@ def test_provenance_tells_a_continuation_from_the_papers_fine_tuning(tmp_path, s
     ckpt = tmp_path / "run" / "checkpoints" / "000250" / "pretrained_model"
     write_json_atomic(ckpt / "config.json", {"type": "scan", "demo_root": str(tmp_path / "pp_base_ur5e")})
     train = {"dataset": {"repo_id": "local/x", "root": str(data)}, "output_dir": str(tmp_path / "run"),
-             "policy": {"pretrained_path": "checkpoints/scan_pp_image"}}  # fmt: skip
+             "policy": {"pretrained_path": "checkpoints/scan_pp_image"}, "seed": 2}  # fmt: skip
     write_json_atomic(ckpt / "train_config.json", train)
     found = checkpoint_provenance(ckpt)
     assert found["init_from"] == "checkpoints/scan_pp_image" and found["fine_tuned"] is fine_tuned
+    assert found["train_seed"] == 2  # lerobot-train's --seed: other seeds are other models of one cell
     assert found["checkpoint_step"] == 250 and found["train_demo_robot"] == "ur5e"
     train["policy"]["pretrained_path"] = str(ckpt)
     write_json_atomic(ckpt / "train_config.json", train)  # a resumed run

@@ -36,7 +36,8 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
     """Policy type, observation type, step, whether its weights evaluate as an EMA (``ema``), training
     dataset, robot of the demos it was trained on, the paper's components it was built without
     (``ablations``, empty for the full model), the policy its training started from (``init_from``,
-    None for a fresh or resumed run) and whether it was fine-tuned in the paper's sense (started from another
+    None for a fresh or resumed run), its training seed (``train_seed``, `lerobot-train`'s ``--seed``) and
+    whether it was fine-tuned in the paper's sense (started from another
     policy and trained on the *novel* environments' data), of a pretrained_model folder (None where the
     folder does not say). A run continued from another on base data (e.g. with new augmentation) has
     ``init_from`` and is not fine-tuned."""
@@ -46,12 +47,13 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
         return json.loads(exported.read_text())
     config = json.loads((policy_path / "config.json").read_text())
     step = _STEP.search(policy_path.resolve().as_posix())  # resolve: checkpoints/last links to the step
-    train_dataset, fine_tuned, init_from = None, None, None
+    train_dataset, fine_tuned, init_from, train_seed = None, None, None, None
     train_config_path = policy_path / "train_config.json"
     if train_config_path.is_file():
         train_config = json.loads(train_config_path.read_text())
         dataset = train_config.get("dataset") or {}
         train_dataset = dataset.get("repo_id")  # not root: a path of the training machine
+        train_seed = train_config.get("seed")
         # A resumed run points pretrained_path at its own checkpoint; a continuation at another run's.
         start = (train_config.get("policy") or {}).get("pretrained_path")
         output_dir = train_config.get("output_dir")
@@ -68,6 +70,7 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
         "fine_tuned": fine_tuned,
         "ablations": [name for name in ABLATION_SWITCHES if config.get(name) is False],
         "init_from": init_from,
+        "train_seed": train_seed,
     }
 
 
@@ -105,7 +108,7 @@ def result_provenance(policy_path: Path, demo_root: Path, trained_weights: bool)
     # --trained-weights drops a training checkpoint's average; an exported folder's is baked into its weights.
     exported = (Path(policy_path) / PROVENANCE_FILE).is_file()
     return {
-        **{key: ckpt.get(key) for key in (*FIELDS, "init_from")},
+        **{key: ckpt.get(key) for key in (*FIELDS, "init_from", "train_seed")},
         "ablations": ckpt.get("ablations") or [],  # exports from before the field: the full model
         "demo_robot": demo_robot(demo_root),
         "ema": ckpt["ema"] and (exported or not trained_weights),

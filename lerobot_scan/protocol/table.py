@@ -7,8 +7,10 @@ expert, UR5e and UR5e = different expert, UR5e-trained tested with Panda demos =
 where the weights' average was evaluated, "fine-tuned" where the policy was), K and the swap control. Only
 meta-tests on novel environments of the full model count (not the cube-colour diagnostics of
 `scan-fewshot-eval --cube-rgba`, nor a result whose ``ablations`` names a component left out: Table 5).
-Where several runs fill one cell, the cell takes the one with the most trials, then one on pair-keyed
-scenes, then one whose checkpoint step is known (a ``checkpoints/last`` run's is not), then the first path.
+Where several runs fill one cell, the cell takes the model of the lowest training seed (``train_seed``;
+unknown counts as 1, every recipe's default), then the run with the most trials, then one on pair-keyed
+scenes, then one whose checkpoint step is known (a ``checkpoints/last`` run's is not), then the first path;
+the other seeds' results stand beside it in the cell (``other_seeds``), so a seed's spread is in view.
 Writes ``table1.md`` and ``table1.json`` (into the first folder, or ``--out``): success mean ± std over
 environments for K = 1 and 5, the swapped-demos control, the success by target slot and each cell's trials
 and scene keying. Missing runs are left blank, so the table can be built while evaluations are still
@@ -77,8 +79,24 @@ COMPONENTS = {"inverse_model": "inverse model", "visual_self_attention": "self-a
               "positional_encoding": "PE_1D"}  # fmt: skip
 
 
+def _seed(cell: dict[str, Any]) -> int:
+    return 1 if cell["train_seed"] is None else cell["train_seed"]
+
+
 def _preference(cell: dict[str, Any]) -> tuple:
-    return (cell["n_episodes"], cell["scenes"] == "pair", cell["checkpoint_step"] is not None)
+    return (-_seed(cell), cell["n_episodes"], cell["scenes"] == "pair", cell["checkpoint_step"] is not None)
+
+
+def _pick(candidates: list[dict[str, Any]]) -> dict[str, Any]:
+    """The preferred of a cell's runs, with the preferred run of every other training seed beside it."""
+    best = max(candidates, key=_preference)
+    others: dict[int, dict[str, Any]] = {}
+    for cell in candidates:
+        seed = _seed(cell)
+        if seed != _seed(best) and (seed not in others or _preference(cell) > _preference(others[seed])):
+            others[seed] = cell
+    keep = ("success_mean", "success_std", "n_envs", "n_episodes", "run")
+    return {**best, "other_seeds": {str(k): {f: c[f] for f in keep} for k, c in sorted(others.items())}}
 
 
 def _results(roots: Iterable[Path], ablated: bool = False) -> Iterable[tuple[Path, dict[str, Any]]]:
@@ -101,6 +119,7 @@ def _make_cell(summary: dict[str, Any], results: dict[str, Any], run: Path) -> d
         "by_slot": summary.get("success_by_slot"),
         "scenes": results.get("scenes", "shared"),  # runs before the pair keying recorded none
         "checkpoint_step": results.get("checkpoint_step"),
+        "train_seed": results.get("train_seed"),  # results from before it was recorded: None
         "run": str(run),
     }
 
@@ -119,10 +138,9 @@ def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
             if shots not in SHOTS:  # e.g. a K = 4 diagnostic: no column of Table 1, and no empty row
                 continue
             row = rows.setdefault(key, {"track": track, "setting": where, "method": key[2], "cells": {}})
-            cell = _make_cell(summary, results, run)
-            name = f"{task}_k{shots}{swapped}"
-            if name not in row["cells"] or _preference(cell) > _preference(row["cells"][name]):
-                row["cells"][name] = cell
+            row["cells"].setdefault(f"{task}_k{shots}{swapped}", []).append(_make_cell(summary, results, run))
+    for row in rows.values():
+        row["cells"] = {name: _pick(candidates) for name, candidates in row["cells"].items()}
     order = {key: i for i, key in enumerate(_row_order())}
     ordered = [rows[key] for key in sorted(rows, key=lambda key: order.get(key, len(order)))]
     for row in ordered:
@@ -133,19 +151,17 @@ def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
 def ablation_rows(roots: Iterable[Path]) -> list[dict[str, Any]]:
     """Supplementary Table 5: SCAN on PP, different expert (with or without the EMA), K = 5, not swapped,
     one row per (track, components left out), in the tracks where any ablation was meta-tested."""
-    rows: dict[tuple[str, tuple[str, ...]], dict[str, Any]] = {}
+    rows: dict[tuple[str, tuple[str, ...]], list[dict[str, Any]]] = {}
     for run, results in _results(roots, ablated=True):
         where, summary = setting(results) or "", results.get("shots", {}).get("5")
         if (results["policy_type"] != "scan" or TASKS.get(results["task"]) != "pp" or summary is None
                 or results.get("swapped_demos") or where.removesuffix(", EMA") != "differ"):  # fmt: skip
             continue
         key = (results.get("obs_type"), tuple(sorted(results.get("ablations") or [])))
-        cell = _make_cell(summary, results, run)
-        if key not in rows or _preference(cell) > _preference(rows[key]):
-            rows[key] = cell
+        rows.setdefault(key, []).append(_make_cell(summary, results, run))
     tracks = {track for track, left_out in rows if left_out}
     keys = sorted((k for k in rows if k[0] in tracks), key=lambda k: (k[0], len(k[1]), k[1]))
-    return [{"track": t, "without": list(left_out), "cell": rows[(t, left_out)],
+    return [{"track": t, "without": list(left_out), "cell": _pick(rows[(t, left_out)]),
              "paper": PAPER_TABLE5.get(left_out)} for t, left_out in keys]  # fmt: skip
 
 
@@ -173,7 +189,11 @@ def _cell(cell: dict[str, Any] | None) -> str:
     slots = cell.get("by_slot") or {}
     slot = "/".join(f"{100 * slots[s]:.0f}" for s in ("front", "rear") if s in slots)
     trials = cell["n_episodes"] // max(1, cell["n_envs"])
-    return f"{format_mean_std(cell)} (f/r {slot}; {cell['n_envs']}x{trials}, {cell['scenes']})"
+    seeds = "".join(
+        f"; seed {seed}: {100 * o['success_mean']:05.2f}% {o['n_envs']}x{o['n_episodes'] // o['n_envs']}"
+        for seed, o in cell.get("other_seeds", {}).items()
+    )
+    return f"{format_mean_std(cell)} (f/r {slot}; {cell['n_envs']}x{trials}, {cell['scenes']}{seeds})"
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
@@ -195,7 +215,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         "\nSuccess: mean ± std over novel environments (the paper's Table 1), in %; f/r: success of the "
         "environments whose target is in the front / rear slot; NxT: environments x trials; pair / shared: "
         "each trial's scene keyed on the environment's bowl pair, or trial i of every environment from one "
-        "scene (runs before the pair keying). Swapped demos: "
+        "scene (runs before the pair keying); seed N: the same configuration trained with another seed "
+        "(the cell's own is the lowest). Swapped demos: "
         "each environment conditioned on its reverse environment's demos (same scene, other target), "
         "which a demo-reading policy must fail. Same: trained and tested with the agent's own (Panda) demos; "
         "differ: trained and tested with UR5e demos; EMA: the exponential moving average of the trained "
