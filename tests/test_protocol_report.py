@@ -186,6 +186,24 @@ def test_scan_table_writes_table5_beside_table1_when_ablations_were_run(tmp_path
     assert rows[2]["cell"]["run"].endswith("no_sa") and "12.41" in (tmp_path / "table5.md").read_text()
 
 
+def test_report_page_shows_experiment_2(tmp_path: Path) -> None:
+    """A `scan-robustness` run (here the committed image PP one) is a section of the page: success of every
+    policy by number of sub-optimal demos, and its curves embedded."""
+    import shutil
+
+    from lerobot_scan.protocol.html_report import build_report
+
+    committed = Path(__file__).resolve().parent.parent / "results" / "image_track" / "robustness_pp"
+    run = tmp_path / "robustness_pp"
+    for name in ("results.json", "results.png"):
+        (run / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(committed / name, run / name)
+    page = build_report(tmp_path)
+    section = page[page.index("<h2>Experiment 2: robustness_pp</h2>") :]
+    assert "<tr><td>scan</td><td>87.5%</td><td>86.2%</td>" in section  # n = 0, 1 of results.json
+    assert "<tr><td>tanet</td><td>100.0%</td>" in section and 'src="data:image/png;base64,' in section
+
+
 def test_chosen_checkpoint_refuses_a_selection_that_skipped_a_checkpoint(tmp_path: Path) -> None:
     """best.json names the steps it chose among; a checkpoint finished after it (or an interrupted selection,
     which writes none) must not pass for a choice (the layout lerobot-train writes)."""

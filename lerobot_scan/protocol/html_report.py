@@ -1,7 +1,8 @@
 """`scan-report RESULTS_DIR`: one self-contained HTML page of a results folder.
 
 What it shows, from whatever is there: the Table-1 table of `scan-table` with the paper's numbers beside
-ours; every `scan-fewshot-eval` run's per-environment success figure (its `results.png`) and summary; the
+ours; every `scan-fewshot-eval` run's per-environment success figure (its `results.png`) and summary; every
+`scan-robustness` run's success by number of sub-optimal demos (Experiment 2: a table and its curves); the
 attention maps and t-SNE figures of `scan-visualize` (`attention.png`, `tsne.png`); and, for each run, rollout
 videos of a few successes and failures (lerobot-eval's MP4s) next to the demonstrations they were conditioned
 on (the K demos Algorithm 2 picks by seed, drawn as the cube's path from their `environment_state`).
@@ -123,6 +124,28 @@ def rollouts_html(run_dir: Path, results: dict[str, Any], per_kind: int) -> str:
     return "".join(parts)
 
 
+def robustness_html(run_dir: Path, results: dict[str, Any], title: str) -> str:
+    """Experiment 2 of one `scan-robustness` run: success per policy and number of sub-optimal demos, and its
+    curves."""
+    counts = [str(n) for n in range(results["k"] + 1)]
+    head = "".join(f"<th>{n}</th>" for n in counts)
+    body = "".join(
+        f"<tr><td>{html.escape(name)}</td>"
+        + "".join(f"<td>{100 * by_n[n]:.1f}%</td>" if n in by_n else "<td></td>" for n in counts)
+        + "</tr>"
+        for name, by_n in results["success"].items()
+    )
+    where = f"{len(results['env_indices'])} {results['split']} envs x {results['episodes']} trials"
+    parts = [
+        f"<h2>Experiment 2: {title}</h2><p>K = {results['k']} {results['robot']} demos, n of them "
+        f"sub-optimal (detours {results['detours']}); {where} per point.</p>",
+        f"<table><tr><th>n sub-optimal of {results['k']}:</th>{head}</tr>{body}</table>",
+    ]
+    if (run_dir / "results.png").exists():
+        parts.append(f'<img src="{data_uri(run_dir / "results.png", "image/png")}" alt="{title}">')
+    return "".join(parts)
+
+
 def build_report(root: Path, rollouts_per_kind: int = 2) -> str:
     sections = [f"<h1>SCAN results: {html.escape(str(root))}</h1>"]
     rows = collect_rows(root)
@@ -130,10 +153,13 @@ def build_report(root: Path, rollouts_per_kind: int = 2) -> str:
         sections += ["<h2>Table 1 (ours beside the paper's)</h2>", markdown_table_to_html(markdown(rows))]
     for results_path in sorted(root.rglob("results.json")):
         results = json.loads(results_path.read_text())
-        if "shots" not in results:
-            continue
         run_dir = results_path.parent
         title = html.escape(str(run_dir.relative_to(root)))
+        if "demo_length" in results:  # scan-robustness's
+            sections.append(robustness_html(run_dir, results, title))
+            continue
+        if "shots" not in results:
+            continue
         lines = "".join(
             f"<li>K={k}: {format_mean_std(s)} over {s['n_envs']} envs ({s['n_episodes']} episodes); by slot "
             + ", ".join(f"{slot} {100 * r:.1f}%" for slot, r in s.get("success_by_slot", {}).items())
