@@ -235,3 +235,23 @@ def test_recipes_stop_before_training_on_data_collected_with_other_knobs(tmp_pat
     assert collect([*knobs, "--check", "--root", str(data)]) == 0
     assert collect([*knobs, "--check", "--root", str(tmp_path / "none")]) == 2
     assert not (tmp_path / "none").exists()
+
+
+def test_protocol_commands_exit_with_their_code_and_output_but_no_teardown():
+    """The console scripts end in `os._exit` (Arrow's thread pools can abort the interpreter's teardown):
+    the exit code and everything printed or logged come through; atexit handlers (the teardown) do not run."""
+    code = (
+        "import atexit, logging, sys\n"
+        "from lerobot_scan.protocol.cli import exit_without_teardown\n"
+        "atexit.register(lambda: print('teardown'))\n"
+        "def main():\n"
+        "    print('out', end='')\n"
+        "    logging.getLogger('x').warning('logged')\n"
+        "    print('err', file=sys.stderr)\n"
+        "    return 3\n"
+        "exit_without_teardown(main)\n"
+    )
+    proc = subprocess.run([str(BIN / "python"), "-c", code], capture_output=True, text=True, timeout=60)
+    assert (proc.returncode, proc.stdout) == (3, "out") and "logged" in proc.stderr and "err" in proc.stderr
+    installed = (BIN / "scan-fewshot-eval").read_text()
+    assert "import cli" in installed  # the entry point (pyproject.toml) is the exiting one

@@ -30,6 +30,7 @@ from typing import Any
 from gym_scan.bowls import ENVIRONMENTS
 from gym_scan.collect_plan import parse_env_indices
 from gym_scan.scenes import SCENE_MODES
+from lerobot_scan.protocol.cli import exit_without_teardown
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun
 from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
@@ -251,5 +252,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> None:
+    """The `scan-...` console script (see :mod:`lerobot_scan.protocol.cli`)."""
+    exit_without_teardown(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

@@ -42,6 +42,7 @@ from typing import Any
 from gym_scan.bowls import ENVIRONMENTS, get_environment
 from gym_scan.collect_plan import parse_env_indices
 from gym_scan.tasks import get_task
+from lerobot_scan.protocol.cli import exit_without_teardown
 from lerobot_scan.protocol.fewshot_eval import (
     NUM_STAGES,
     FewShotRun,
@@ -299,5 +300,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> None:
+    """The `scan-...` console script (see :mod:`lerobot_scan.protocol.cli`)."""
+    exit_without_teardown(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

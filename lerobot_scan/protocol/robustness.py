@@ -24,6 +24,7 @@ from typing import Any
 from gym_scan.bowls import ENVIRONMENTS
 from gym_scan.collect_plan import CollectError, parse_env_indices
 from gym_scan.dataset import mean_length, read_episode_metadata
+from lerobot_scan.protocol.cli import exit_without_teardown
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun, console_script, env_obs_type
 from lerobot_scan.protocol.preflight import check_checkpoint
 from lerobot_scan.protocol.provenance import result_provenance
@@ -175,5 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> None:
+    """The `scan-...` console script (see :mod:`lerobot_scan.protocol.cli`)."""
+    exit_without_teardown(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

@@ -27,6 +27,7 @@ import torch
 
 from gym_scan.bowls import get_environment
 from gym_scan.render_demo import write_mp4
+from lerobot_scan.protocol.cli import exit_without_teardown
 from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 from lerobot_scan.protocol.report import write_json_atomic
 from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
@@ -263,5 +264,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> None:
+    """The `scan-...` console script (see :mod:`lerobot_scan.protocol.cli`)."""
+    exit_without_teardown(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()
