@@ -249,7 +249,7 @@ def test_protocol_commands_exit_with_their_code_and_output_but_no_teardown():
         "    logging.getLogger('x').warning('logged')\n"
         "    print('err', file=sys.stderr)\n"
         "    return 3\n"
-        "exit_without_teardown(main)\n"
+        "exit_without_teardown(main)()\n"
     )
     proc = subprocess.run([str(BIN / "python"), "-c", code], capture_output=True, text=True, timeout=60)
     assert (proc.returncode, proc.stdout) == (3, "out") and "logged" in proc.stderr and "err" in proc.stderr

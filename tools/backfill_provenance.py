@@ -31,6 +31,7 @@ from pathlib import Path
 
 from lerobot_scan.protocol.provenance import FIELDS, PROVENANCE_FILE
 from lerobot_scan.protocol.report import write_json_atomic
+from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,7 +61,7 @@ def inferred(results: dict) -> dict:
 
 
 def robustness_policies(results: dict) -> dict:
-    task = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}[results["task"]]
+    task = TASK_OF_GYM_ID[results["task"]]
     policies = {}
     for name in results["success"]:
         shipped = ROOT / "checkpoints" / f"{name}_{task}_image" / PROVENANCE_FILE

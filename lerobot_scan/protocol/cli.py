@@ -16,10 +16,15 @@ import sys
 from collections.abc import Callable
 
 
-def exit_without_teardown(main: Callable[[], int]) -> None:
-    """Run ``main`` and exit with its return code, without the interpreter's teardown."""
-    code = main()  # an exception propagates as usual: traceback and exit 1
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code or 0)
+def exit_without_teardown(main: Callable[[], int]) -> Callable[[], None]:
+    """The console-script entry of ``main``: run it and exit with its return code, without the
+    interpreter's teardown (``cli = exit_without_teardown(main)`` at the end of each command's module)."""
+
+    def cli() -> None:
+        code = main()  # an exception propagates as usual: traceback and exit 1
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code or 0)
+
+    return cli

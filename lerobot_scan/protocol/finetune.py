@@ -300,9 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def cli() -> None:
-    """The `scan-...` console script (see :mod:`lerobot_scan.protocol.cli`)."""
-    exit_without_teardown(main)
+cli = exit_without_teardown(main)  # the console script (see lerobot_scan.protocol.cli)
 
 
 if __name__ == "__main__":

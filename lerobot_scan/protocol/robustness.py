@@ -143,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
             "suboptimal": mean_length(metas, suboptimal=True),
         }
         for name, path in args.policy:
-            results["policies"].setdefault(name, result_provenance(path, demo_root, trained_weights=False))
+            if name not in results["policies"]:  # the checkpoint's, read once (the demos' robot is fixed)
+                results["policies"][name] = result_provenance(path, demo_root, trained_weights=False)
             run = FewShotRun(
                 policy_path=path,
                 task=args.task,
@@ -176,9 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def cli() -> None:
-    """The `scan-...` console script (see :mod:`lerobot_scan.protocol.cli`)."""
-    exit_without_teardown(main)
+cli = exit_without_teardown(main)  # the console script (see lerobot_scan.protocol.cli)
 
 
 if __name__ == "__main__":
