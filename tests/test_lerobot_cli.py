@@ -2,6 +2,7 @@
 a tiny dataset collected by `gym-scan-collect`, offline and on CPU."""
 
 import json
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -70,6 +71,11 @@ def test_train_then_eval(collected, tmp_path):
     shared = [*fewshot, "--scenes=shared"]  # a rerun under the old scenes must not reuse this one
     proc = subprocess.run(shared, cwd=tmp_path, env=ENV, capture_output=True, text=True)
     assert proc.returncode == 2 and "played with --scenes pair, not shared" in proc.stderr
+    other = tmp_path / "other_checkpoint"  # e.g. a validation rerun that chose another step
+    shutil.copytree(ckpt, other)
+    moved = [a.replace(f"--policy-path={ckpt}", f"--policy-path={other}") for a in fewshot]
+    proc = subprocess.run(moved, cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    assert proc.returncode == 2 and f"played with --policy-path {Path(ckpt).resolve()}, not" in proc.stderr
 
     # Two lerobot-eval workers over disjoint envs, merged; and the swap control (env 7 is env 0 reversed).
     swap_dir = tmp_path / "swap"
@@ -92,7 +98,7 @@ def test_train_then_eval(collected, tmp_path):
     assert [row["step"] for row in curve["rows"]] == [2] and curve["rows"][0]["states"] == 2 * 2 * 16
     assert (train_dir / "val" / "curve.png").exists()
     best = json.loads((train_dir / "val" / "best.json").read_text())
-    assert best == {"step": 2, "checkpoint": "checkpoints/000002", "steps": [2]}
+    assert best == {"step": 2, "checkpoint": "checkpoints/000002", "steps": [2], "chosen_by": "novel"}
 
     # A shippable folder: no training-machine path left, loads and evaluates with demos given at eval time.
     shipped = tmp_path / "shipped"

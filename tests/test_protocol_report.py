@@ -248,7 +248,8 @@ def test_checkpoint_eval_last_n_chooses_among_the_newest_only(tmp_path: Path, mo
     argv = [f"--train-dir={tmp_path}", f"--set=base={tmp_path}:0", "--last=2"]
     assert checkpoints.main(argv) == 0 and evaluated == [3000, 4000]
     best = json.loads((tmp_path / "val" / "best.json").read_text())
-    assert best == {"step": 3000, "checkpoint": "checkpoints/003000", "steps": [3000, 4000], "last": 2}
+    assert best == {"step": 3000, "checkpoint": "checkpoints/003000", "steps": [3000, 4000], "last": 2,
+                    "chosen_by": "base"}  # fmt: skip
     assert checkpoints.chosen_checkpoint(tmp_path)[0] == 3000
     state = tmp_path / "checkpoints" / "005000" / "training_state"
     state.mkdir(parents=True)
@@ -257,6 +258,39 @@ def test_checkpoint_eval_last_n_chooses_among_the_newest_only(tmp_path: Path, mo
         checkpoints.chosen_checkpoint(tmp_path)
     with pytest.raises(SystemExit):
         checkpoints.main([*argv, "--watch"])
+
+
+def test_checkpoint_choice_is_the_first_sets_alone(tmp_path: Path, monkeypatch) -> None:
+    """Ties on the first (base) set go to the earliest step, whatever the other (novel) set says: a novel
+    validation subset shares its environments with the meta-test and must not choose."""
+    from lerobot_scan.protocol import checkpoints
+
+    for step in (1000, 2000, 3000):
+        state = tmp_path / "checkpoints" / f"{step:06d}" / "training_state"
+        state.mkdir(parents=True)
+        (state / "training_step.json").write_text(json.dumps({"step": step}))
+    base = {1000: (0.5, 0.5), 2000: (1.0, 1.0), 3000: (1.0, 1.0)}  # 2000 and 3000 tie on success and stages
+    novel = {1000: 1.0, 2000: 0.5, 3000: 1.0}  # the later of the tie is better on the novel subset
+
+    def evaluate(args, step: int, checkpoint: Path) -> dict:
+        (success, stage), other = base[step], novel[step]
+        sets = {
+            "base": {"success_mean": success, "success_std": 0.0, "stage_success_mean": [stage]},
+            "novel": {"success_mean": other, "success_std": 0.0, "stage_success_mean": [other]},
+        }
+        return {"step": step, "states": step, "sets": sets}
+
+    monkeypatch.setattr(checkpoints, "check_checkpoint", lambda path: None)
+    monkeypatch.setattr(checkpoints, "evaluate", evaluate)
+    monkeypatch.setattr(checkpoints, "plot_curve", lambda *a: None)
+    argv = [f"--train-dir={tmp_path}", f"--set=base={tmp_path}:0", f"--set=novel={tmp_path}:1"]
+    assert checkpoints.main(argv) == 0
+    best = json.loads((tmp_path / "val" / "best.json").read_text())
+    assert (best["step"], best["chosen_by"]) == (2000, "base")
+    base[3000] = (1.0, 1.5)  # a higher stage success on base breaks the tie
+    (tmp_path / "val" / "curve.json").unlink()
+    assert checkpoints.main(argv) == 0
+    assert json.loads((tmp_path / "val" / "best.json").read_text())["step"] == 3000
 
 
 def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path) -> None:

@@ -6,13 +6,16 @@ Each checkpoint ``<train-dir>/checkpoints/<step>`` is evaluated K-shot (`FewShot
 measures fitting, and a subset of novel environments, which measures generalisation. Results go to
 ``<train-dir>/val/<step>/<set>/`` (resumable like `scan-fewshot-eval`), the curve (success and stage success
 vs training states) to ``<train-dir>/val/curve.json`` and ``curve.png``, and the best checkpoint by the first
-set's success (ties: its stage success, then the other sets') to ``best.json`` with the steps it chose
-from, written only when every finished checkpoint has been evaluated. ``--watch`` keeps evaluating
-new checkpoints while the training runs, until the one of ``--until-step`` is done; ``--last N`` evaluates
-and chooses among the newest N finished checkpoints only (the recipes choose among the last 4: the EMA's
-early checkpoints are not candidates, and each costs a validation). ``--trained-weights``
-evaluates an EMA run's trained weights instead of their average, into ``<train-dir>/val_trained/``, so one
-run gives both curves (it chooses nothing: the recipes read ``val/best.json``).
+set's success (ties: its stage success, then the earliest step) to ``best.json`` with the steps it chose
+from and the set that chose (``chosen_by``), written only when every finished checkpoint has been evaluated.
+The other sets are reported and never choose: a novel validation subset shares its environments with the
+meta-test, so letting it break ties would select on the environments the meta-test calls unseen.
+``--watch`` keeps evaluating new checkpoints while the training runs, until the one of ``--until-step`` is
+done; ``--last N`` evaluates and chooses among the newest N finished checkpoints only (the recipes choose
+among the last 4: the EMA's early checkpoints are not candidates, and each costs a validation).
+``--trained-weights`` evaluates an EMA run's trained weights instead of their average, into
+``<train-dir>/val_trained/``, so one run gives both curves (it chooses nothing: the recipes read
+``val/best.json``).
 
     scan-checkpoint-eval --train-dir outputs/train_scan --set novel=data/pp_novel_ur5e:3,7,18,22 \\
         --set base=data/pp_base_ur5e:0,13 --episodes-per-env 2 --seed 2000 --watch --until-step 30000
@@ -117,13 +120,15 @@ def val_dir(args: argparse.Namespace) -> Path:
     return args.train_dir / ("val_trained" if args.trained_weights else "val")
 
 
-def best_row(rows: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
-    def key(row: dict[str, Any]) -> tuple[float, ...]:
-        first = row["sets"][names[0]]
-        rest = [row["sets"][n]["success_mean"] for n in names[1:]]
-        return (first["success_mean"], sum(first["stage_success_mean"]), *rest)
+def best_row(rows: list[dict[str, Any]], chooser: str) -> dict[str, Any]:
+    """The row of the best success on the set ``chooser``, ties broken by its stage success, then by the
+    earliest step (rows in step order; ``max`` keeps the first of equal keys)."""
 
-    return max(rows, key=key)
+    def key(row: dict[str, Any]) -> tuple[float, float]:
+        chosen = row["sets"][chooser]
+        return chosen["success_mean"], sum(chosen["stage_success_mean"])
+
+    return max(sorted(rows, key=lambda row: row["step"]), key=key)
 
 
 def candidate_steps(rows: dict[int, dict[str, Any]], candidates: list[tuple[int, Path]] | None) -> list[int]:
@@ -160,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train-dir", required=True, type=Path, help="lerobot-train --output_dir")
     p.add_argument("--task", default="ScanPickPlace-v0", choices=sorted(NUM_STAGES))
     p.add_argument("--set", action="append", type=parse_set,
-                   help="name=DEMO_ROOT:ENV_INDICES; the first set chooses the best checkpoint")  # fmt: skip
+                   help="name=DEMO_ROOT:ENV_INDICES; the first set alone chooses the checkpoint")  # fmt: skip
     p.add_argument("--chosen", action="store_true",
                    help="print a finished selection's 'STEP CHECKPOINT' (no evaluation)")  # fmt: skip
     p.add_argument("--shots", type=int, default=5)
@@ -221,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             rows[step] = evaluate(args, step, checkpoint)
             ordered = [rows[s] for s in sorted(rows)]
-            best = best_row([rows[s] for s in candidate_steps(rows, candidates) if s in rows], names)
+            best = best_row([rows[s] for s in candidate_steps(rows, candidates) if s in rows], names[0])
             payload = {"task": args.task, "shots": args.shots, "episodes_per_env": args.episodes_per_env,
                        "seed": args.seed, "scenes": args.scenes, "trained_weights": args.trained_weights,
                        "sets": {n: {"demo_root": str(r), "env_indices": e}
@@ -244,9 +249,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 1
     steps = candidate_steps(rows, candidates)
-    best = best_row([rows[s] for s in steps], names)
+    best = best_row([rows[s] for s in steps], names[0])
     # Written once every candidate is evaluated, naming them: an interrupted selection leaves none.
-    choice = {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}", "steps": steps}
+    choice = {"step": best["step"], "checkpoint": f"checkpoints/{best['step']:06d}", "steps": steps,
+              "chosen_by": names[0]}  # fmt: skip
     write_json_atomic(val / "best.json", choice | ({"last": args.last} if candidates else {}))
     print(f"[scan-checkpoint-eval] best step {best['step']}; curve: {curve_path}")
     return 0

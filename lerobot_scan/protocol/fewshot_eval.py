@@ -55,6 +55,12 @@ def console_script(name: str) -> str:
     return str(local) if local.exists() else name
 
 
+# What a finished K played when its eval_info.json predates the flag: runs before the pair keying recorded
+# no scenes ("shared"), before --cube-rgba no colour. The policy and demo folders, recorded since session 38,
+# are not compared for older runs.
+UNRECORDED: dict[str, Any] = {"scenes": "shared", "cube_rgba": None}
+
+
 @dataclass(frozen=True)
 class FewShotRun:
     """One policy evaluated K-shot through `lerobot-eval` on environments of a split, with demos from a
@@ -144,8 +150,13 @@ class FewShotRun:
         return cmd
 
     def recorded(self) -> dict[str, Any]:
-        """What changes a trial beyond its seed, kept in eval_info.json: a finished K is reused only alike."""
-        return {"scenes": self.scenes, "cube_rgba": self.cube_rgba}
+        """What changes a trial beyond its seed, kept in eval_info.json: a finished K is reused only alike
+        (the same policy folder, weights, demos, scenes and cube colour)."""
+        return {
+            "scenes": self.scenes, "cube_rgba": self.cube_rgba,
+            "policy_path": str(Path(self.policy_path).resolve()), "trained_weights": self.trained_weights,
+            "demo_root": str(Path(self.demo_root).resolve()),
+        }  # fmt: skip
 
     def run(self, shots: int, output_dir: Path) -> dict[str, Any]:
         """Run (or reuse, if `output_dir/eval_info.json` exists) the K-shot evaluation; return eval_info."""
@@ -161,9 +172,10 @@ class FewShotRun:
                     f"{info_path} holds {found} episodes, not {expected} ({len(indices)} environments x "
                     f"{self.episodes_per_env} trials): give another --output-dir, or delete it to rerun."
                 )
-            # Runs before the pair keying recorded no scenes ("shared"), before --cube-rgba no colour.
             for flag, wanted in self.recorded().items():
-                played = info.get(flag, "shared" if flag == "scenes" else None)
+                if flag not in info and flag not in UNRECORDED:
+                    continue  # a run from before the flag was recorded: nothing to compare
+                played = info.get(flag, UNRECORDED.get(flag))
                 if played != wanted:
                     raise ValueError(
                         f"{info_path} was played with --{flag.replace('_', '-')} {played}, not {wanted}: "
