@@ -293,6 +293,37 @@ def test_checkpoint_choice_is_the_first_sets_alone(tmp_path: Path, monkeypatch) 
     assert json.loads((tmp_path / "val" / "best.json").read_text())["step"] == 3000
 
 
+def test_checkpoint_spread_summarises_one_runs_checkpoints(tmp_path: Path, capsys) -> None:
+    """tools/checkpoint_spread.py: each checkpoint's meta-test beside its validation, the mean and range over
+    them; meta-tests of other seeds (other scenes) or without a recorded step are refused."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "spread", Path(__file__).parent.parent / "tools/checkpoint_spread.py"
+    )
+    spread = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(spread)
+
+    def run(step: int | None, success: float, seed: int = 1000) -> Path:
+        summary = {"success_mean": success, "success_std": 0.1, "n_episodes": 40}
+        head = {"seed": seed, "scenes": "pair", "episodes_per_env": 20, "checkpoint_step": step}
+        write_json_atomic(tmp_path / f"{step}_{seed}" / "results.json", {**head, "shots": {"5": summary}})
+        return tmp_path / f"{step}_{seed}"
+
+    curve = tmp_path / "curve.json"
+    sets = {s: {"base": {"success_mean": 1.0}, "novel": {"success_mean": v}} for s, v in ((7, 0.5), (8, 1.0))}
+    write_json_atomic(curve, {"rows": [{"step": s, "sets": v} for s, v in sets.items()]})
+    out = tmp_path / "spread"
+    assert spread.main([str(run(8, 0.9)), str(run(7, 0.8)), "--curve", str(curve), "--out", str(out)]) == 0
+    result = json.loads(Path(f"{out}.json").read_text())
+    assert [r["step"] for r in result["rows"]] == [7, 8] and result["rows"][0]["validation"]["novel"] == 0.5
+    assert (result["min"], result["max"]) == (0.8, 0.9) and abs(result["mean"] - 0.85) < 1e-9
+    assert "| 7 | 80.00 % ± 10.00 % | 100.0 % | 50.0 % |" in capsys.readouterr().out
+    assert Path(f"{out}.png").stat().st_size > 0
+    assert spread.main([str(run(8, 0.9)), str(run(7, 0.8, seed=7)), "--out", str(out)]) == 2
+    assert spread.main([str(run(None, 0.9)), "--out", str(out)]) == 2
+
+
 def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path) -> None:
     """summarize_eval_info records each trial's outcome; tools/paired_trials.py counts the four outcomes on
     the first common trials and refuses runs whose trial i is not the same scene."""
