@@ -5,7 +5,7 @@ A run's checkpoints are chosen on base environments (`scan-checkpoint-eval`); wh
 choice is a rule, not a measurement, and neighbouring checkpoints of one run can differ on the meta-test by
 more than two training seeds do. This prints, per checkpoint, the meta-test success (mean ± std over
 environments) next to its validation sets' success, then the mean and range over the checkpoints: the
-spread any single-checkpoint figure of the run carries. Writes ``<out>.json`` and ``<out>.png``.
+spread any single-checkpoint figure of the run carries. Writes ``--out`` as .json and .png.
 
     R=outputs/images/scan_pp_seed2
     .venv/bin/python tools/checkpoint_spread.py $R/test_ur5e_step{5000,6000,7000,8000} \\
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("runs", nargs="+", type=Path, help="scan-fewshot-eval folders of one run's checkpoints")
     p.add_argument("--shots", default="5")
     p.add_argument("--curve", type=Path, default=None, help="the run's val/curve.json (scan-checkpoint-eval)")
-    p.add_argument("--out", type=Path, required=True, help="output prefix: <out>.json and <out>.png")
+    p.add_argument("--out", type=Path, required=True, help="output path without suffix (.json and .png)")
     args = p.parse_args(argv)
     try:
         rows = sorted((meta_test(folder, args.shots) for folder in args.runs), key=lambda r: r["step"])
@@ -69,8 +69,8 @@ def main(argv: list[str] | None = None) -> int:
           f"range {100 * summary['min']:.2f}-{100 * summary['max']:.2f} %")  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     payload = {"shots": int(args.shots), "rows": rows, **summary}
-    Path(f"{args.out}.json").write_text(json.dumps(payload, indent=2) + "\n")
-    plot(rows, sets, Path(f"{args.out}.png"))
+    args.out.with_suffix(".json").write_text(json.dumps(payload, indent=2) + "\n")
+    plot(rows, sets, args.out.with_suffix(".png"))
     return 0
 
 
