@@ -84,6 +84,7 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
     """The scripted expert on the envs `lerobot-eval` builds, batch by batch with its trial seeds."""
     timers = Timers()
     timers.wrap(ScanEnv, "step", "env_step")
+    timers.wrap(ScanEnv, "reset", "env_reset")  # renders an observation too
     timers.wrap(ScanEnv, "_observation", "observation")
     timers.wrap(DLSSolver, "solve", "ik")
     start = time.perf_counter()
@@ -117,6 +118,7 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
         end = time.perf_counter()
     finally:
         timers.restore()
+    t = timers.seconds
     return {
         "trials": len(successes),
         "success": float(np.mean(successes)),
@@ -125,9 +127,9 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
         "startup_s": made - start,
         "rollout_s": end - made,
         "split_s": {
-            "env_physics": timers.seconds["env_step"] - timers.seconds["observation"],
-            "env_ik": timers.seconds["ik"],  # part of env_physics
-            "observation_render": timers.seconds["observation"],
+            "env_physics": t["env_step"] + t["env_reset"] - t["observation"],  # steps and resets
+            "env_ik": t["ik"],  # part of env_physics
+            "observation_render": t["observation"],
         },
     }
 
@@ -147,6 +149,7 @@ def policy_run(run: FewShotRun, shots: int, out: Path, whole_batch: bool = False
     timers.wrap(ScanEnvConfig, "create_envs", "startup_envs")
     timers.wrap(lerobot_eval, "make_policy", "startup_policy")
     timers.wrap(ScanEnv, "step", "env_step")
+    timers.wrap(ScanEnv, "reset", "env_reset")  # renders an observation too
     timers.wrap(ScanEnv, "_observation", "observation")
     timers.wrap(DLSSolver, "solve", "ik")
     timers.wrap(ScanEnv, "render", "video_frames")
@@ -180,7 +183,7 @@ def policy_run(run: FewShotRun, shots: int, out: Path, whole_batch: bool = False
         "startup_envs": s["startup_envs"],
         "startup_policy": s["startup_policy"],
         "startup_cli_processors": setup - s["startup_envs"] - s["startup_policy"],
-        "env_physics": s["env_step"] - s["observation"],
+        "env_physics": s["env_step"] + s["env_reset"] - s["observation"],  # steps and resets
         "observation_render": s["observation"],
         "video_frames": s["video_frames"],
         "processors": s["processors"],
