@@ -23,7 +23,6 @@ beside it, since every `lerobot-eval` process pays it.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import functools
 import json
 import subprocess
@@ -134,18 +133,14 @@ def expert_run(env_cfg: ScanEnvConfig, episodes: int, batch: int, seed: int) -> 
     }
 
 
-def policy_run(run: FewShotRun, shots: int, out: Path, whole_batch: bool = False) -> dict[str, Any]:
-    """`lerobot-eval` in this process, timed by part; ``whole_batch``: the policy computes every env of a
-    batch until its last trial ends, as LeRobot's rollout asks it to (scan-fewshot-eval before 2026-12-20)."""
+def policy_run(run: FewShotRun, shots: int, out: Path) -> dict[str, Any]:
+    """`lerobot-eval` in this process, timed by part."""
     import lerobot.scripts.lerobot_eval as lerobot_eval
     from lerobot.processor import DataProcessorPipeline
 
     from lerobot_scan.policies.common.policy import DemoConditionedPolicy
-    from lerobot_scan.protocol import eval_videos
 
     timers = Timers()
-    if whole_batch:
-        timers.replace(eval_videos, "policy_on_playing_envs", contextlib.nullcontext)
     timers.wrap(ScanEnvConfig, "create_envs", "startup_envs")
     timers.wrap(lerobot_eval, "make_policy", "startup_policy")
     timers.wrap(ScanEnv, "step", "env_step")
@@ -199,7 +194,6 @@ def policy_run(run: FewShotRun, shots: int, out: Path, whole_batch: bool = False
         "setup_s": setup,
         "split_s": split,
         "policy_calls": timers.calls["policy"],
-        "whole_batch": whole_batch,
         "env_steps": timers.calls["env_step"],
     }
 
@@ -224,7 +218,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--render-size", type=int, default=64)
     p.add_argument("--videos-per-env", type=int, default=2, help="as scan-fewshot-eval's (lerobot-eval: 10)")
-    p.add_argument("--whole-batch", action="store_true", help="the policy on every env of a batch to its end")
     p.add_argument("--out", type=Path, default=None, help="write the measurements as JSON here")
     args = p.parse_args(argv)
     indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS["novel"])))
@@ -240,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     import_s = python_startup_s()
     expert = expert_run(env_cfg, args.episodes_per_env, args.batch_size, args.seed)
     with tempfile.TemporaryDirectory() as tmp:
-        policy = policy_run(run, args.shots, Path(tmp) / "eval", args.whole_batch)
+        policy = policy_run(run, args.shots, Path(tmp) / "eval")
     expert_s = expert["startup_s"] + expert["rollout_s"]
     per_trial = {"policy": policy["wall_s"] / policy["trials"], "expert": expert_s / expert["trials"]}
     result = {

@@ -3,7 +3,6 @@ accelerate path on 2 CPU processes, and `kill -9` then `--resume=true` against t
 state-only dataset collected by `gym-scan-collect`, offline and on CPU). Its own file so pytest-xdist runs it
 beside tests/test_lerobot_cli.py."""
 
-import contextlib
 import json
 import subprocess
 import time
@@ -142,50 +141,6 @@ def test_ending_failed_trials_early_keeps_every_trial_outcome(collected_state, t
     assert outcomes[False] == outcomes[True]
     assert not any(s for successes, _ in outcomes[True] for s in successes)  # the swap control fails...
     assert any(r >= 1 for _, rewards in outcomes[True] for r in rewards), outcomes  # ...though it picks
-
-
-def test_eval_rollout_asks_the_policy_only_for_the_envs_still_playing(collected_state, monkeypatch):
-    """LeRobot's own rollout under scan-fewshot-eval's wrapper: the shipped state SCAN gets, every step,
-    the mask of the batch's envs whose trial has not ended, and every trial ends as it does when the policy
-    computes the whole batch."""
-    import lerobot.scripts.lerobot_eval as lerobot_eval
-    from lerobot.configs import PreTrainedConfig
-    from lerobot.envs.factory import make_env, make_env_pre_post_processors
-    from lerobot.policies.factory import make_policy, make_pre_post_processors
-
-    import lerobot_scan
-    from lerobot_scan.envs.configs import ScanEnvConfig
-    from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
-    from lerobot_scan.protocol.eval_videos import policy_on_playing_envs
-
-    lerobot_scan.register()
-    shipped = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
-    cfg = PreTrainedConfig.from_pretrained(shipped)
-    cfg.pretrained_path, cfg.device, cfg.n_demos, cfg.demo_root = str(shipped), "cpu", 2, str(collected_state)
-    env_cfg = ScanEnvConfig(task="ScanPickPlace-v0", split="novel", env_indices=[0], obs_type="state")
-    env = make_env(env_cfg, n_envs=4, use_async_envs=False)["ScanPickPlace-v0"][0]
-    policy = make_policy(cfg=cfg, env_cfg=env_cfg)
-    pre, post = make_pre_post_processors(policy_cfg=cfg, pretrained_path=str(shipped))
-    env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=cfg)
-    masks: list[list[bool]] = []
-    original = ScanPolicy.select_action
-
-    def recorded(self, batch, active=None, **kwargs):
-        masks.append(None if active is None else active.tolist())
-        return original(self, batch, active=active, **kwargs)
-
-    monkeypatch.setattr(ScanPolicy, "select_action", recorded)
-    runs = []
-    for wrapped in (False, True):
-        masks.clear()
-        with policy_on_playing_envs() if wrapped else contextlib.nullcontext():
-            out = lerobot_eval.rollout(env, policy, env_pre, env_post, pre, post, seeds=[0, 1, 2, 3])
-        runs.append((out["done"].sum(1).tolist(), out["success"].any(1).tolist()))
-    env.close()
-    done = out["done"].numpy()
-    assert masks == [[True] * 4] + (~done[:, :-1]).T.tolist()  # still playing = not yet done
-    assert any(not all(m) for m in masks), f"every trial ran to the batch's end: {runs}"
-    assert runs[0] == runs[1] and any(runs[1][1]), runs
 
 
 def test_lerobot_train_batches_one_task_when_asked(collected_state, tmp_path):

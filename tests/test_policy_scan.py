@@ -131,28 +131,6 @@ def test_select_action_caches_demos_and_counts_steps(setup):
     assert torch.equal(policy.select_action(obs), first)  # same demos, step 0 again
 
 
-def test_select_action_computes_only_the_envs_still_playing(setup):
-    """``active`` rows get the actions the whole batch would give them and advance their step counters;
-    the others get zeros and keep their steps; ``last_extras`` rows index the whole batch."""
-    policy = setup.policy
-    policy.eval()
-    obs = single_step_obs(next(setup.batches()), rows=4)
-    policy.reset()
-    policy.select_action(obs)
-    whole = policy.select_action(obs)  # step 1 everywhere
-    policy.reset()
-    policy.select_action(obs)
-    active = torch.tensor([True, False, True, False])
-    some = policy.select_action(obs, active=active)
-    torch.testing.assert_close(some[active], whole[active])
-    assert torch.equal(some[~active], torch.zeros_like(some[~active]))
-    assert policy._step.tolist() == [2, 1, 2, 1]
-    rows = sorted(i for extras in policy.last_extras.values() for i in extras["rows"].tolist())
-    assert rows == [0, 2]
-    nothing = policy.select_action(obs, active=torch.zeros(4, dtype=torch.bool))
-    assert not nothing.any() and policy._step.tolist() == [2, 1, 2, 1]
-
-
 def test_training_step_drops_cached_demo_encodings(setup):
     policy = setup.policy
     batch = next(setup.batches())

@@ -10,10 +10,6 @@ is LeRobot's own `lerobot-eval`, flag for flag.
 It also skips draccus' search of every config class's source for its fields' help text unless ``-h`` or
 ``--help`` is on the command line: that search is most of the ~1.1 s `lerobot-eval` spends parsing its
 flags (`benchmarks/eval.py`), paid once per process, and the text is only printed by ``--help``.
-
-And a demo-conditioned policy computes actions only for the envs of a batch still playing: LeRobot's rollout
-steps a batch until its slowest trial ends, and an ended trial's env replays its last step whatever it gets
-(``FreezeAfterEpisodeEnd``), so over a third of the policy's rows in an image meta-test were thrown away.
 """
 
 from __future__ import annotations
@@ -62,45 +58,9 @@ def help_text_only_for_help(argv: list[str]) -> Iterator[None]:
 
 
 @contextmanager
-def policy_on_playing_envs() -> Iterator[None]:
-    """Within the block, `lerobot-eval`'s rollout asks a demo-conditioned policy for the actions of the
-    sub-envs still playing only (``select_action(batch, active=...)``); other policies, and vector envs
-    whose sub-envs live in other processes, are rolled out as LeRobot does."""
-    import lerobot.scripts.lerobot_eval as lerobot_eval
-    import torch
-
-    from lerobot_scan.policies.common.policy import DemoConditionedPolicy
-
-    original = lerobot_eval.rollout
-
-    def rollout(env, policy, *args, **kwargs):
-        subs = getattr(env, "envs", None) or [None]  # a SyncVectorEnv's sub-envs, outermost wrapper first
-        if not isinstance(policy, DemoConditionedPolicy) or not all(hasattr(e, "is_frozen") for e in subs):
-            return original(env, policy, *args, **kwargs)
-        select_action = type(policy).select_action
-
-        def on_playing_envs(batch, **kw):
-            active = torch.tensor([not e.is_frozen for e in subs])  # frozen: its trial has ended
-            return select_action(policy, batch, active=active, **kw)
-
-        policy.select_action = on_playing_envs
-        try:
-            return original(env, policy, *args, **kwargs)
-        finally:
-            del policy.select_action
-
-    lerobot_eval.rollout = rollout
-    try:
-        yield
-    finally:
-        lerobot_eval.rollout = original
-
-
-@contextmanager
 def as_scan_eval(videos: int, argv: list[str]) -> Iterator[None]:
-    """`lerobot-eval` as `scan-fewshot-eval` runs it: ``videos`` per environment, help text on demand, the
-    policy on the envs still playing."""
-    with videos_per_env(videos), help_text_only_for_help(argv), policy_on_playing_envs():
+    """`lerobot-eval` as `scan-fewshot-eval` runs it: ``videos`` per environment, help text on demand."""
+    with videos_per_env(videos), help_text_only_for_help(argv):
         yield
 
 

@@ -272,38 +272,19 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         return self._with_aux_loss(loss, terms, s, batch), terms
 
     @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Any], step: Tensor | None = None, **kwargs) -> Tensor:
-        """(B, 1, A) normalised action for a single-timestep batch (images (B, C, H, W), state (B, S)) at
-        playout steps ``step`` (B,) (the playout step counter if None)."""
-        if self.training:  # called every env step: re-entering eval mode walks every module (~1 ms)
+    def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
+        """(B, 1, A) normalised action for a single-timestep batch (images (B, C, H, W), state (B, S))."""
+        if self.training:  # called every env step: re-entering eval mode walks every module
             self.eval()
         self.check_inputs(batch)
-        return self._act(batch, step).to_action()[:, None]
+        return self._act(batch).to_action()[:, None]
 
     @torch.no_grad()
-    def select_action(self, batch: dict[str, Any], active: Tensor | None = None, **kwargs) -> Tensor:
+    def select_action(self, batch: dict[str, Any], **kwargs) -> Tensor:
         """(B, A) normalised action; advances the playout step counter. Attention maps and contexts of the
-        step are in :attr:`last_extras` (per task: ``rows`` of the batch plus the demo module's extras).
-
-        ``active`` (B,) bool, if given, marks the envs still playing: only those rows are computed and
-        their step counters advanced; the others get zeros. `lerobot-eval` steps a batch until its slowest
-        trial ends while an ended trial's env ignores its actions (LeRobot's ``FreezeAfterEpisodeEnd``), so
-        `scan-fewshot-eval` passes it (:func:`lerobot_scan.protocol.eval_videos.policy_on_playing_envs`)."""
-        if active is None or bool(active.all()):
-            action = self.predict_action_chunk(batch)[:, 0]
-            self._step += 1
-            return action
-        b = active.shape[0]
-        step = self._playout_steps(b, batch[OBS_STATE].device)
-        rows = active.to(step.device).nonzero()[:, 0]
-        action = batch[OBS_STATE].new_zeros(b, self.config.action_feature.shape[0])
-        if rows.numel() == 0:
-            return action
-        some = {k: _take_rows(v, rows, b) for k, v in batch.items()}
-        action[rows] = self.predict_action_chunk(some, step[rows])[:, 0]
-        step[rows] += 1
-        for extras in self.last_extras.values():
-            extras["rows"] = rows[extras["rows"]]  # rows of the whole batch
+        step are in :attr:`last_extras` (per task: ``rows`` of the batch plus the demo module's extras)."""
+        action = self.predict_action_chunk(batch)[:, 0]
+        self._step += 1
         return action
 
     def check_inputs(self, batch: dict[str, Any]) -> None:
@@ -515,16 +496,11 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             self._encoded_cache[task] = (self._encode_demos(demos), len(demos))
         return self._encoded_cache[task]
 
-    def _playout_steps(self, b: int, device: torch.device) -> Tensor:
-        """The playout step counter (b,) of the envs being played (restarted for a new batch size)."""
-        if self._step is None or self._step.shape[0] != b:
-            self._step = torch.zeros(b, dtype=torch.long, device=device)
-        return self._step
-
-    def _act(self, batch: dict[str, Any], step: Tensor | None = None) -> HeadOutput:
+    def _act(self, batch: dict[str, Any]) -> HeadOutput:
         emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x)
         b = emb_p.shape[0]
-        step = self._playout_steps(b, emb_p.device) if step is None else step
+        if self._step is None or self._step.shape[0] != b:
+            self._step = torch.zeros(b, dtype=torch.long, device=emb_p.device)
         emb_task = None
         self.last_extras = {}
         if self._uses_demos:
@@ -538,7 +514,7 @@ class DemoConditionedPolicy(PreTrainedPolicy):
                 emb, extras = self.demo_module.task_embedding(emb_p[rows], encoded, demo_index, demo_mask)
                 emb_task[rows] = emb
                 self.last_extras[task] = {"rows": rows, **extras}
-        return self.actor.act(emb_p, emb_crp, batch[OBS_STATE], emb_task, step)
+        return self.actor.act(emb_p, emb_crp, batch[OBS_STATE], emb_task, self._step)
 
     def _next_demo_rng(self) -> np.random.Generator:
         """The demo-draw stream of the next training step (called once per training forward)."""
@@ -578,15 +554,6 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         if draws.is_file():  # a lerobot-train checkpoint: --resume continues its demo stream
             model._training_steps = int(json.loads(draws.read_text())["steps"])
         return model
-
-
-def _take_rows(value: Any, rows: Tensor, b: int) -> Any:
-    """``value``'s entries at ``rows`` if it holds one per row of a batch of ``b`` (tensor or list)."""
-    if isinstance(value, Tensor) and value.ndim > 0 and value.shape[0] == b:
-        return value[rows]
-    if isinstance(value, (list, tuple)) and len(value) == b:
-        return [value[i] for i in rows.tolist()]
-    return value
 
 
 def _to_uint8(frames: Tensor) -> Tensor:

@@ -219,14 +219,15 @@ class MetaBCPolicy(DemoConditionedPolicy):
         return self._with_aux_loss(loss, metrics, s, batch), metrics
 
     @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Any], step: Tensor | None = None, **kwargs) -> Tensor:
+    def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
         """(B, 1, A) normalised action for a single-timestep batch, each task with its adapted action head."""
-        if self.training:
+        if self.training:  # called every env step: re-entering eval mode walks every module
             self.eval()
         self.check_inputs(batch)
         emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x)
         b = emb_p.shape[0]
-        step = self._playout_steps(b, emb_p.device) if step is None else step
+        if self._step is None or self._step.shape[0] != b:
+            self._step = torch.zeros(b, dtype=torch.long, device=emb_p.device)
         tasks = list(batch["task"])
         action = emb_p.new_zeros(b, self.config.action_feature.shape[0])
         for task in dict.fromkeys(tasks):
@@ -234,7 +235,7 @@ class MetaBCPolicy(DemoConditionedPolicy):
             out = functional_call(
                 _ActorAct(self.actor),
                 self.adapted_parameters(task),
-                (emb_p[idx], emb_crp[idx], batch[OBS_STATE][idx], None, step[idx]),
+                (emb_p[idx], emb_crp[idx], batch[OBS_STATE][idx], None, self._step[idx]),
             )
             action[idx] = out.to_action()
         return action[:, None]
