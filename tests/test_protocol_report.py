@@ -157,6 +157,29 @@ def test_scan_table_keeps_the_first_training_seed_and_shows_the_others(tmp_path:
     assert "; seed 2: 50.00%" in markdown([row]) and not row["cells"]["pp_k1"]["other_seeds"]
 
 
+def test_scan_table_shows_the_runs_checkpoint_spread_beside_its_cell(tmp_path: Path) -> None:
+    """A `tools/checkpoint_spread.py` JSON beside a meta-test (same K and trials, its checkpoint among them)
+    puts the mean and range of the run's checkpoints in the K = 5 cell; not in K = 1, the swap control, or a
+    cell whose checkpoint it does not cover."""
+    from lerobot_scan.protocol.table import collect_rows, markdown
+
+    committed = Path(__file__).resolve().parent.parent / "results" / "image_track" / "tanet_pp"
+    spread = json.loads((committed / "checkpoint_spread.json").read_text())
+    for name in ("test_ur5e", "test_ur5e_k1", "test_ur5e_swapped"):
+        results = json.loads((committed / name / "results.json").read_text())
+        write_json_atomic(tmp_path / "run" / name / "results.json", results)
+        write_json_atomic(tmp_path / "elsewhere" / name / "results.json", {**results, "checkpoint_step": 1})
+    write_json_atomic(tmp_path / "run" / "checkpoint_spread.json", spread)
+    write_json_atomic(tmp_path / "elsewhere" / "checkpoint_spread.json", spread)
+    (row,) = collect_rows(tmp_path / "run")
+    assert row["cells"]["pp_k5"]["spread"]["mean"] == spread["mean"] and spread["checkpoints"] == 4
+    assert row["cells"]["pp_k1"]["spread"] is None and row["cells"]["pp_k5_swapped"]["spread"] is None
+    text = f"; last 4 checkpoints: {100 * spread['mean']:05.2f}% ({100 * spread['min']:.1f}-"
+    assert markdown([row]).count(text) == 1
+    (other,) = collect_rows(tmp_path / "elsewhere")
+    assert other["cells"]["pp_k5"]["spread"] is None and "last 4" not in markdown([other])
+
+
 def test_scan_table_writes_table5_beside_table1_when_ablations_were_run(tmp_path: Path) -> None:
     """Ablations are no Table 1 cell but Table 5's rows, each with the paper's figure, the full model's
     row beside them; a swapped-demos run and another track without ablations make no row."""

@@ -95,7 +95,7 @@ def _pick(candidates: list[dict[str, Any]]) -> dict[str, Any]:
         seed = _seed(cell)
         if seed != _seed(best) and (seed not in others or _preference(cell) > _preference(others[seed])):
             others[seed] = cell
-    keep = ("success_mean", "success_std", "n_envs", "n_episodes", "run")
+    keep = ("success_mean", "success_std", "n_envs", "n_episodes", "run", "spread")
     return {**best, "other_seeds": {str(k): {f: c[f] for f in keep} for k, c in sorted(others.items())}}
 
 
@@ -113,7 +113,7 @@ def _results(roots: Iterable[Path], ablated: bool = False) -> Iterable[tuple[Pat
                 yield path.parent, results
 
 
-def _make_cell(summary: dict[str, Any], results: dict[str, Any], run: Path) -> dict[str, Any]:
+def _make_cell(summary: dict[str, Any], results: dict[str, Any], run: Path, shots: str) -> dict[str, Any]:
     return {
         **{k: summary[k] for k in ("success_mean", "success_std", "n_envs", "n_episodes")},
         "by_slot": summary.get("success_by_slot"),
@@ -121,7 +121,28 @@ def _make_cell(summary: dict[str, Any], results: dict[str, Any], run: Path) -> d
         "checkpoint_step": results.get("checkpoint_step"),
         "train_seed": results.get("train_seed"),  # results from before it was recorded: None
         "run": str(run),
+        "spread": _checkpoint_spread(run, summary, results, shots),
     }
+
+
+def _checkpoint_spread(
+    run: Path, summary: dict[str, Any], results: dict[str, Any], shots: str
+) -> dict[str, Any] | None:
+    """The meta-tests of the run's neighbouring checkpoints on as many trials, where
+    `tools/checkpoint_spread.py` wrote them beside this one (``../checkpoint_spread.json``) for this K with
+    this checkpoint among them."""
+    path = run.parent / "checkpoint_spread.json"
+    if results.get("swapped_demos") or not path.is_file():
+        return None
+    spread = json.loads(path.read_text())
+    steps = [row["step"] for row in spread["rows"]]
+    if (
+        str(spread["shots"]) != shots
+        or results.get("checkpoint_step") not in steps
+        or any(row["n_episodes"] != summary["n_episodes"] for row in spread["rows"])
+    ):
+        return None
+    return {k: spread[k] for k in ("checkpoints", "mean", "min", "max")} | {"steps": steps}
 
 
 def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
@@ -138,7 +159,8 @@ def collect_rows(roots: Path | Iterable[Path]) -> list[dict[str, Any]]:
             if shots not in SHOTS:  # e.g. a K = 4 diagnostic: no column of Table 1, and no empty row
                 continue
             row = rows.setdefault(key, {"track": track, "setting": where, "method": key[2], "cells": {}})
-            row["cells"].setdefault(f"{task}_k{shots}{swapped}", []).append(_make_cell(summary, results, run))
+            cell = _make_cell(summary, results, run, shots)
+            row["cells"].setdefault(f"{task}_k{shots}{swapped}", []).append(cell)
     for row in rows.values():
         row["cells"] = {name: _pick(candidates) for name, candidates in row["cells"].items()}
     order = {key: i for i, key in enumerate(_row_order())}
@@ -158,7 +180,7 @@ def ablation_rows(roots: Iterable[Path]) -> list[dict[str, Any]]:
                 or results.get("swapped_demos") or where.removesuffix(", EMA") != "differ"):  # fmt: skip
             continue
         key = (results.get("obs_type"), tuple(sorted(results.get("ablations") or [])))
-        rows.setdefault(key, []).append(_make_cell(summary, results, run))
+        rows.setdefault(key, []).append(_make_cell(summary, results, run, "5"))
     tracks = {track for track, left_out in rows if left_out}
     keys = sorted((k for k in rows if k[0] in tracks), key=lambda k: (k[0], len(k[1]), k[1]))
     return [{"track": t, "without": list(left_out), "cell": _pick(rows[(t, left_out)]),
@@ -189,11 +211,19 @@ def _cell(cell: dict[str, Any] | None) -> str:
     slots = cell.get("by_slot") or {}
     slot = "/".join(f"{100 * slots[s]:.0f}" for s in ("front", "rear") if s in slots)
     trials = cell["n_episodes"] // max(1, cell["n_envs"])
-    seeds = "".join(
+    seeds = _spread_text(cell.get("spread")) + "".join(
         f"; seed {seed}: {100 * o['success_mean']:05.2f}% {o['n_envs']}x{o['n_episodes'] // o['n_envs']}"
+        + _spread_text(o.get("spread"))
         for seed, o in cell.get("other_seeds", {}).items()
     )
     return f"{format_mean_std(cell)} (f/r {slot}; {cell['n_envs']}x{trials}, {cell['scenes']}{seeds})"
+
+
+def _spread_text(spread: dict[str, Any] | None) -> str:
+    if not spread:
+        return ""
+    low, high = 100 * spread["min"], 100 * spread["max"]
+    return f"; last {spread['checkpoints']} checkpoints: {100 * spread['mean']:05.2f}% ({low:.1f}-{high:.1f})"
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
@@ -216,7 +246,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         "environments whose target is in the front / rear slot; NxT: environments x trials; pair / shared: "
         "each trial's scene keyed on the environment's bowl pair, or trial i of every environment from one "
         "scene (runs before the pair keying); seed N: the same configuration trained with another seed "
-        "(the cell's own is the lowest). Swapped demos: "
+        "(the cell's own is the lowest); last N checkpoints: the mean (range) of the meta-tests of the "
+        "run's last N checkpoints on the same trials (`tools/checkpoint_spread.py`). Swapped demos: "
         "each environment conditioned on its reverse environment's demos (same scene, other target), "
         "which a demo-reading policy must fail. Same: trained and tested with the agent's own (Panda) demos; "
         "differ: trained and tested with UR5e demos; EMA: the exponential moving average of the trained "
