@@ -10,7 +10,9 @@ meta-tests on novel environments of the full model count (not the cube-colour di
 Where several runs fill one cell, the cell takes the model of the lowest training seed (``train_seed``;
 unknown counts as 1, every recipe's default), then the run with the most trials, then one on pair-keyed
 scenes, then one whose checkpoint step is known (a ``checkpoints/last`` run's is not), then the first path;
-the other seeds' results stand beside it in the cell (``other_seeds``), so a seed's spread is in view.
+the other seeds' results stand beside it in the cell (``other_seeds``), so a seed's spread is in view, and
+so does a run's checkpoint spread where `tools/checkpoint_spread.py` wrote one beside its meta-test
+(``spread``: the mean and range of its last checkpoints on the same trials).
 Writes ``table1.md`` and ``table1.json`` (into the first folder, or ``--out``): success mean ± std over
 environments for K = 1 and 5, the swapped-demos control, the success by target slot and each cell's trials
 and scene keying. Missing runs are left blank, so the table can be built while evaluations are still
