@@ -10,7 +10,9 @@
 # (70.98 %); recipe v2 (EMA=0.999 EPISODES=20) fits the base envs better and generalises worse
 # (results/image_track/). Every step resumes; a DATA folder collected with other knobs is refused, not reused.
 # Every method of the paper trains on the same recipe (TYPE=scan|bc|taskemb|tanet|metabc: the same data,
-# steps, knobs and checkpoint choice; meta-BC as DAML, the different-expert variant). Run it whole, or one step:
+# steps, knobs and checkpoint choice; meta-BC as DAML, the different-expert variant), and so does LeRobot's
+# own ACT (TYPE=act: demo-blind, the peer a LeRobot user would pick; no EMA, LeRobot's sample order).
+# Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune]
 # Knobs: TYPE (policy type, scan by default), TASK, DEMOS (the demos' arm: ur5e, the different expert, by
 # default; panda: the same expert, whose demos carry the agent's own actions, so `finetune` can run the
@@ -40,14 +42,15 @@ TYPE=${TYPE:-scan}
 DEMOS=${DEMOS:-ur5e}
 case "$DEMOS" in ur5e|panda) ;; *) echo "DEMOS must be ur5e or panda, not $DEMOS" >&2; exit 2 ;; esac
 # meta-BC adapts on the demos' actions: DAML learns a loss for another arm's demos, MAML clones the same arm's.
-case "$TYPE/$DEMOS" in scan/*|bc/*|taskemb/*|tanet/*) TYPE_ARGS=() ;; metabc/ur5e) TYPE_ARGS=(--policy.algorithm=daml) ;;
+case "$TYPE/$DEMOS" in scan/*|bc/*|taskemb/*|tanet/*|act/*) TYPE_ARGS=() ;; metabc/ur5e) TYPE_ARGS=(--policy.algorithm=daml) ;;
   metabc/panda) TYPE_ARGS=(--policy.algorithm=maml) ;;
-  *) echo "TYPE must be scan, bc, taskemb, tanet or metabc, not $TYPE" >&2; exit 2 ;; esac
+  *) echo "TYPE must be scan, bc, taskemb, tanet, metabc or act, not $TYPE" >&2; exit 2 ;; esac
 SAME=$([ "$DEMOS" = ur5e ] || echo "_same")  # same-expert runs get folders of their own
 OUT=${OUT:-outputs/images/${TYPE}_$TASK$SAME}
 STEPS=${STEPS:-8000}
 EPISODES=${EPISODES:-10}
 EMA=${EMA:-0.999}  # >0: train an EMA of the weights and evaluate it (0: the trained weights; see above)
+if [ "$TYPE" = act ]; then EMA=0; fi  # LeRobot's ACT keeps no average of its weights
 TRIALS=${TRIALS:-20}
 CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
@@ -57,7 +60,8 @@ SEED=${SEED:-1}
 HUE=${HUE:-0}
 TASK_BATCHES=${TASK_BATCHES:-1}
 AUG=()
-if [ "$TASK_BATCHES" = 1 ]; then AUG+=(--policy.windows_per_task=8); fi  # = --batch_size below
+# = --batch_size below; ACT (LeRobot's) samples in LeRobot's own order
+if [ "$TASK_BATCHES" = 1 ] && [ "$TYPE" != act ]; then AUG+=(--policy.windows_per_task=8); fi
 if [ "$HUE" != 0 ]; then
   # Hue and saturation only: both leave the grey depth image as it is (brightness and contrast would not).
   AUG+=(--dataset.image_transforms.enable=true --dataset.image_transforms.max_num_transforms=2
@@ -83,6 +87,20 @@ train() {
   local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$last" ]; then
     $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
+  elif [ "$TYPE" = act ]; then
+    # LeRobot's own ACT, demo-blind, on the same playouts, steps and batch: the cameras and the arm state
+    # only (the playouts also hold the objects' privileged state), no ImageNet download (random init, as
+    # our heads), chunks of 2 s at 10 fps executed for 1 s.
+    local img='{"type": "VISUAL", "shape": [3, 64, 64]}' key features="{"
+    for key in front crop depth; do features+="\"observation.images.$key\": $img, "; done
+    features+='"observation.state": {"type": "STATE", "shape": [4]}}'
+    # shellcheck disable=SC2086
+    $BIN/lerobot-train --policy.type=act --policy.device=cpu --policy.push_to_hub=false \
+      --policy.pretrained_backbone_weights=null --policy.chunk_size=20 --policy.n_action_steps=10 \
+      "--policy.input_features=$features" "${AUG[@]}" $EXTRA \
+      --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
+      --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
+      --output_dir=$OUT/train
   else
     # shellcheck disable=SC2086
     $BIN/lerobot-train --policy.type="$TYPE" "${TYPE_ARGS[@]}" --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
@@ -125,7 +143,7 @@ test_best() {
   local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --task $GYM_ID --demo-root $DATA/${TASK}_novel_$DEMOS \
     --env-indices all --workers 2 --batch-size $BATCH --render-size 64"
   $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_$DEMOS
-  if [ "$TYPE" = bc ]; then return; fi  # BC reads no demos: the swap and K = 1 would repeat its K = 5
+  case "$TYPE" in bc|act) return ;; esac  # they read no demos: the swap and K = 1 would repeat K = 5
   $run_eval --shots 5 --episodes-per-env "$CONTROL_TRIALS" --swap-demos --output-dir $OUT/test_${DEMOS}_swapped
   $run_eval --shots 1 --episodes-per-env "$CONTROL_TRIALS" --output-dir $OUT/test_${DEMOS}_k1
 }

@@ -143,6 +143,35 @@ def test_ending_failed_trials_early_keeps_every_trial_outcome(collected_state, t
     assert any(r >= 1 for _, rewards in outcomes[True] for r in rewards), outcomes  # ...though it picks
 
 
+def test_lerobots_own_act_is_meta_tested_as_the_demo_blind_peer(collected_state, tmp_path):
+    """LeRobot's ACT trained by `lerobot-train` on the same data (no backbone download) goes through
+    `scan-fewshot-eval` without the demo flags it does not take; its results name it, and `scan-table` gives
+    it a row of its own; `--trained-weights` (our EMA) is refused for it in one line."""
+    from lerobot_scan.protocol.table import collect_rows
+
+    train_dir = tmp_path / "train"
+    run([str(BIN / "lerobot-train"), "--dataset.repo_id=local/state", f"--dataset.root={collected_state}",
+         "--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false",
+         "--policy.pretrained_backbone_weights=null", "--policy.chunk_size=4", "--policy.n_action_steps=4",
+         "--steps=2", "--save_freq=2", "--batch_size=2", "--num_workers=0", f"--output_dir={train_dir}"],
+        cwd=tmp_path)  # fmt: skip
+    ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"
+    out_dir = tmp_path / "fewshot"
+    flags = [str(BIN / "scan-fewshot-eval"), f"--policy-path={ckpt}", f"--demo-root={collected_state}",
+             "--shots", "5", "--env-indices=0,7", "--episodes-per-env=1", "--max-episode-steps=3",
+             "--videos-per-env=0", f"--output-dir={out_dir}"]  # fmt: skip
+    out = run(flags, cwd=tmp_path)
+    assert "--env.obs_type=state" in out and "--policy.n_demos" not in out
+    results = json.loads((out_dir / "results.json").read_text())
+    assert results["policy_type"] == "act" and results["obs_type"] == "state" and not results["ema"]
+    assert results["shots"]["5"]["n_episodes"] == 2  # K = 5 with 3 demos per env: ACT reads none
+    (row,) = collect_rows(out_dir)
+    assert (row["method"], row["setting"]) == ("act", "same") and set(row["cells"]) == {"pp_k5"}
+    refused = subprocess.run([*flags, "--trained-weights"], cwd=tmp_path, env=ENV, capture_output=True,
+                             text=True)  # fmt: skip
+    assert refused.returncode == 2 and "--trained-weights is for our policies' EMA" in refused.stderr
+
+
 def test_lerobot_train_batches_one_task_when_asked(collected_state, tmp_path):
     """`--policy.windows_per_task` = `--batch_size`: every batch lerobot-train hands the policy holds one
     task (the policy logs how many: the mean over the 12 steps). The same run in LeRobot's own order mixes

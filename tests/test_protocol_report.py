@@ -265,7 +265,7 @@ def test_checkpoint_eval_last_n_chooses_among_the_newest_only(tmp_path: Path, mo
         result = {"success_mean": score[step], "success_std": 0.0, "stage_success_mean": [score[step]]}
         return {"step": step, "states": step, "sets": {"base": result}}
 
-    monkeypatch.setattr(checkpoints, "check_checkpoint", lambda path: None)
+    monkeypatch.setattr(checkpoints, "check_checkpoint", lambda path, types: None)
     monkeypatch.setattr(checkpoints, "evaluate", evaluate)
     monkeypatch.setattr(checkpoints, "plot_curve", lambda *a: None)
     argv = [f"--train-dir={tmp_path}", f"--set=base={tmp_path}:0", "--last=2"]
@@ -303,7 +303,7 @@ def test_checkpoint_choice_is_the_first_sets_alone(tmp_path: Path, monkeypatch) 
         }
         return {"step": step, "states": step, "sets": sets}
 
-    monkeypatch.setattr(checkpoints, "check_checkpoint", lambda path: None)
+    monkeypatch.setattr(checkpoints, "check_checkpoint", lambda path, types: None)
     monkeypatch.setattr(checkpoints, "evaluate", evaluate)
     monkeypatch.setattr(checkpoints, "plot_curve", lambda *a: None)
     argv = [f"--train-dir={tmp_path}", f"--set=base={tmp_path}:0", f"--set=novel={tmp_path}:1"]

@@ -35,8 +35,8 @@ from gym_scan.bowls import ENVIRONMENTS, get_environment, reverse_environment
 from gym_scan.collect_plan import parse_env_indices
 from gym_scan.scenes import SCENE_MODES
 from lerobot_scan.protocol.cli import exit_without_teardown
-from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
-from lerobot_scan.protocol.provenance import result_provenance
+from lerobot_scan.protocol.preflight import LEROBOT_TYPES, POLICY_TYPES, check_checkpoint, check_demos
+from lerobot_scan.protocol.provenance import policy_obs_type, result_provenance
 from lerobot_scan.protocol.report import format_mean_std, summarize_eval_info, write_json_atomic
 from lerobot_scan.protocol.swap import write_swapped_demos
 
@@ -46,7 +46,13 @@ NUM_STAGES = {"ScanPickPlace-v0": 2, "ScanPickPlacePush-v0": 3}
 def env_obs_type(policy_path: Path) -> str:
     """The env observations a checkpoint needs: ``state`` for a state-track policy, else the cameras."""
     config = json.loads((Path(policy_path) / "config.json").read_text())
-    return "state" if config.get("obs_type") == "state" else "pixels_agent_pos"
+    return "state" if policy_obs_type(config) == "state" else "pixels_agent_pos"
+
+
+def reads_demos_flags(policy_path: Path) -> bool:
+    """Whether the checkpoint is one of ours (it takes ``--policy.n_demos`` and the demo flags; BC ignores
+    them) rather than one of LeRobot's own demo-blind policies."""
+    return json.loads((Path(policy_path) / "config.json").read_text()).get("type") in POLICY_TYPES
 
 
 def console_script(name: str) -> str:
@@ -119,12 +125,16 @@ class FewShotRun:
     def eval_args(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The `lerobot-eval` flags of one K-shot run over ``env_indices`` (default: the run's)."""
         env_indices = self.env_indices if env_indices is None else env_indices
-        cmd = [
-            f"--policy.path={self.policy_path}",
-            f"--policy.device={self.device}",
+        ours = reads_demos_flags(self.policy_path)
+        demos = [
             f"--policy.n_demos={shots}",
             f"--policy.demo_root={self.demo_root}",
             f"--policy.demo_seed={self.seed}",
+        ]
+        cmd = [
+            f"--policy.path={self.policy_path}",
+            f"--policy.device={self.device}",
+            *(demos if ours else []),
             "--env.type=scan",
             f"--env.task={self.task}",
             f"--env.split={self.split}",
@@ -139,7 +149,7 @@ class FewShotRun:
             f"--seed={self.seed}",
             f"--output_dir={output_dir}",
         ]
-        if self.demo_repo_id:
+        if self.demo_repo_id and ours:
             cmd.append(f"--policy.demo_repo_id={self.demo_repo_id}")
         if self.cube_rgba is not None:
             cmd.append(f"--env.cube_rgba=[{','.join(map(str, self.cube_rgba))}]")
@@ -368,7 +378,9 @@ def main(argv: list[str] | None = None) -> int:
     try:  # before any process starts: one line naming the problem, exit 2
         if args.videos_per_env < 0:
             raise ValueError(f"--videos-per-env must be >= 0, not {args.videos_per_env}")
-        config = check_checkpoint(args.policy_path)
+        config = check_checkpoint(args.policy_path, (*POLICY_TYPES, *LEROBOT_TYPES))
+        if args.trained_weights and config["type"] not in POLICY_TYPES:
+            raise ValueError(f"--trained-weights is for our policies' EMA; a {config['type']!r} has none.")
         demo_envs = env_indices
         if args.swap_demos:  # each environment is conditioned on its reverse's demos
             demo_envs = [reverse_environment(get_environment(args.split, i)).index for i in env_indices]

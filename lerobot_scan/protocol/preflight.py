@@ -18,13 +18,16 @@ from gym_scan.tasks import get_task
 from lerobot_scan import checksums
 from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
 
-POLICY_TYPES = ("scan", "bc", "taskemb", "tanet", "metabc")
+POLICY_TYPES = ("scan", "bc", "taskemb", "tanet", "metabc")  # ours, with the demo-conditioned interface
+# LeRobot's own policies, demo-blind, trained on the same playouts: the peer a LeRobot user would pick.
+LEROBOT_TYPES = ("act", "diffusion")
 
 
-def check_checkpoint(policy_path: Path) -> dict[str, Any]:
-    """The checkpoint's config, after checking that it is a pretrained_model folder of one of our policy
-    types whose weights file is a readable safetensors file (its header is parsed, not the tensors) and,
-    for an exported folder, whose tensor files match their SHA-256 sums."""
+def check_checkpoint(policy_path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict[str, Any]:
+    """The checkpoint's config, after checking that it is a pretrained_model folder of one of ``types``
+    (our policies unless a command takes LeRobot's own too) whose weights file is a readable safetensors
+    file (its header is parsed, not the tensors) and, for an exported folder, whose tensor files match their
+    SHA-256 sums."""
     from safetensors import safe_open
 
     policy_path = Path(policy_path)
@@ -38,10 +41,9 @@ def check_checkpoint(policy_path: Path) -> dict[str, Any]:
         config = json.loads(config_path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{config_path} is not valid JSON ({e}).") from None
-    if config.get("type") not in POLICY_TYPES:
+    if config.get("type") not in types:
         raise ValueError(
-            f"{config_path} is a {config.get('type')!r} policy; these commands take "
-            f"{', '.join(POLICY_TYPES)}."
+            f"{config_path} is a {config.get('type')!r} policy; this command takes {', '.join(types)}."
         )
     try:
         with safe_open(str(weights), framework="numpy") as f:  # the header only; no torch import
@@ -132,7 +134,7 @@ def check_demos(
 ) -> None:
     """The demo dataset has what the policy reads (its cameras, or the environment state) and >= ``shots``
     demonstrations of every environment in ``env_indices``."""
-    if config["type"] == "bc":  # BC reads no demonstrations
+    if config["type"] in ("bc", *LEROBOT_TYPES):  # they read no demonstrations
         return
     info_path = Path(demo_root) / "meta" / "info.json"
     if not info_path.is_file():

@@ -32,6 +32,15 @@ _ROBOT = re.compile(r"(ur5e|panda)")
 _STEP = re.compile(r"checkpoints/(\d+)/pretrained_model/?$")
 
 
+def policy_obs_type(config: dict[str, Any]) -> str:
+    """ "state" or "images" from a config.json: ours name it (``obs_type``); LeRobot's own policies read
+    camera images if any of their inputs is one."""
+    if "obs_type" in config:
+        return config["obs_type"]
+    visual = any(f.get("type") == "VISUAL" for f in (config.get("input_features") or {}).values())
+    return "images" if visual else "state"
+
+
 def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
     """Policy type, observation type, step, whether its weights evaluate as an EMA (``ema``), training
     dataset, robot of the demos it was trained on, the paper's components it was built without
@@ -62,7 +71,7 @@ def checkpoint_provenance(policy_path: Path) -> dict[str, Any]:
         fine_tuned = init_from is not None and _split(dataset.get("root")) == "novel"
     return {
         "policy_type": config.get("type"),
-        "obs_type": config.get("obs_type", "images"),
+        "obs_type": policy_obs_type(config),
         "train_demo_robot": demo_robot(Path(config["demo_root"])) if config.get("demo_root") else None,
         "checkpoint_step": int(step.group(1)) if step else None,
         "ema": float(config.get("ema_decay") or 0) > 0,
