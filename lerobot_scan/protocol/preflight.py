@@ -19,8 +19,9 @@ from lerobot_scan import checksums
 from lerobot_scan.protocol.swap import TASK_OF_GYM_ID
 
 POLICY_TYPES = ("scan", "bc", "taskemb", "tanet", "metabc")  # ours, with the demo-conditioned interface
-# LeRobot's own policies, demo-blind, trained on the same playouts: the peer a LeRobot user would pick.
-LEROBOT_TYPES = ("act", "diffusion")
+# LeRobot's own policies, demo-blind, trained on the same playouts: the peer a LeRobot user would pick
+# (Diffusion Policy would need `diffusers`, which LeRobot leaves to its `[diffusion]` extra: not installed).
+LEROBOT_TYPES = ("act",)
 
 
 def check_checkpoint(policy_path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict[str, Any]:

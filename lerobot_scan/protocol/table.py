@@ -34,9 +34,9 @@ from typing import Any
 
 from lerobot_scan.protocol.report import format_mean_std, write_json_atomic
 
-TYPES = ("act", "diffusion", "bc", "metabc", "taskemb", "tanet", "scan")  # LeRobot's own first: demo-blind
-NAMES = {"act": "ACT (LeRobot)", "diffusion": "Diffusion Policy (LeRobot)", "bc": "BC", "metabc": "meta-BC",
-         "taskemb": "TaskEmb", "tanet": "TANet", "scan": "SCAN"}  # fmt: skip
+TYPES = ("act", "bc", "metabc", "taskemb", "tanet", "scan")  # LeRobot's ACT first: demo-blind
+NAMES = {"act": "ACT (LeRobot)", "bc": "BC", "metabc": "meta-BC", "taskemb": "TaskEmb", "tanet": "TANet",
+         "scan": "SCAN"}  # fmt: skip
 TRACKS = ("images", "state")  # obs_type: camera images, or the objects' low-dimensional state
 SETTINGS = ("same", "differ", "differ, Panda demos at test")
 TASKS = {"ScanPickPlace-v0": "pp", "ScanPickPlacePush-v0": "ppp"}
