@@ -186,7 +186,8 @@ def test_image_recipe_refuses_an_unknown_policy_type(tmp_path):
     env = {**os.environ, "TYPE": "acts", "OUT": str(tmp_path / "out")}
     run = subprocess.run(["bash", str(ROOT / "examples" / "recipe_image_scan.sh"), "train"], env=env,
                          capture_output=True, text=True, timeout=60)  # fmt: skip
-    assert run.returncode == 2 and run.stderr == "TYPE must be scan, bc, taskemb, tanet or metabc, not acts\n"
+    expected = "TYPE must be scan, bc, taskemb, tanet, metabc or act, not acts\n"
+    assert run.returncode == 2 and run.stderr == expected
     assert not (tmp_path / "out").exists()
 
 
