@@ -155,3 +155,30 @@ def test_train_then_eval(collected, tmp_path):
         cwd=tmp_path)  # fmt: skip
     tuned = json.loads((ft_dir / "checkpoints/last/pretrained_model/config.json").read_text())
     assert tuned["lr"] == 2e-5 and tuned["demo_root"] == str(collected)
+
+
+def test_lerobots_act_trains_on_the_cameras_alone_and_is_meta_tested(collected, tmp_path):
+    """Image ACT as `TYPE=act` in the image recipe trains it: `--policy.input_features` keeps the cameras
+    and the arm state (the dataset also holds the objects' privileged state, which ACT would otherwise
+    read), nothing is downloaded, and `scan-fewshot-eval` meta-tests it on camera observations."""
+    image = {"type": "VISUAL", "shape": [3, 64, 64]}
+    features = {f"observation.images.{k}": image for k in ("front", "crop", "depth")}
+    features["observation.state"] = {"type": "STATE", "shape": [4]}
+    info = json.loads((collected / "meta" / "info.json").read_text())["features"]
+    assert "observation.environment_state" in info and set(features) <= set(info)
+    train_dir = tmp_path / "train"
+    run([str(BIN / "lerobot-train"), "--dataset.repo_id=local/scan_pp_novel_panda",
+         f"--dataset.root={collected}", "--policy.type=act", "--policy.device=cpu",
+         "--policy.push_to_hub=false", "--policy.pretrained_backbone_weights=null", "--policy.chunk_size=4",
+         "--policy.n_action_steps=4",
+         f"--policy.input_features={json.dumps(features)}", "--steps=1", "--save_freq=1", "--batch_size=2",
+         "--num_workers=0", f"--output_dir={train_dir}"], cwd=tmp_path)  # fmt: skip
+    ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"
+    assert set(json.loads((ckpt / "config.json").read_text())["input_features"]) == set(features)
+    out_dir = tmp_path / "fewshot"
+    run([str(BIN / "scan-fewshot-eval"), f"--policy-path={ckpt}", f"--demo-root={collected}", "--shots", "5",
+         "--env-indices=0", "--episodes-per-env=1", "--max-episode-steps=3", "--videos-per-env=0",
+         f"--output-dir={out_dir}"], cwd=tmp_path)  # fmt: skip
+    results = json.loads((out_dir / "results.json").read_text())
+    assert (results["policy_type"], results["obs_type"], results["ema"]) == ("act", "images", False)
+    assert results["shots"]["5"]["n_episodes"] == 1
