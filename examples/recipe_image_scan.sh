@@ -87,26 +87,25 @@ train() {
   local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$last" ]; then
     $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
-  elif [ "$TYPE" = act ]; then
-    # LeRobot's own ACT, demo-blind, on the same playouts, steps and batch: the cameras and the arm state
-    # only (the playouts also hold the objects' privileged state), no ImageNet download (random init, as
-    # our heads), chunks of 2 s at 10 fps executed for 1 s.
-    local img='{"type": "VISUAL", "shape": [3, 64, 64]}' key features="{"
-    for key in front crop depth; do features+="\"observation.images.$key\": $img, "; done
-    features+='"observation.state": {"type": "STATE", "shape": [4]}}'
-    # shellcheck disable=SC2086
-    $BIN/lerobot-train --policy.type=act --policy.device=cpu --policy.push_to_hub=false \
-      --policy.pretrained_backbone_weights=null --policy.chunk_size=20 --policy.n_action_steps=10 \
-      "--policy.input_features=$features" "${AUG[@]}" $EXTRA \
-      --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
-      --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
-      --output_dir=$OUT/train
   else
+    local -a policy
+    if [ "$TYPE" = act ]; then
+      # LeRobot's own ACT, demo-blind: the cameras and the arm state only (the playouts also hold the
+      # objects' privileged state), no ImageNet download (random init, as our heads), chunks of 2 s at 10 fps
+      # executed for 1 s.
+      local img='{"type": "VISUAL", "shape": [3, 64, 64]}' key features="{"
+      for key in front crop depth; do features+="\"observation.images.$key\": $img, "; done
+      features+='"observation.state": {"type": "STATE", "shape": [4]}}'
+      policy=(--policy.type=act --policy.pretrained_backbone_weights=null --policy.chunk_size=20
+              --policy.n_action_steps=10 "--policy.input_features=$features")
+    else
+      policy=(--policy.type="$TYPE" "${TYPE_ARGS[@]}" --policy.n_demos=5 --policy.aux_state_weight=1.0
+              --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 --policy.ema_decay="$EMA"
+              --policy.demo_root=$DATA/${TASK}_base_$DEMOS --policy.demo_repo_id=local/scan_${TASK}_base_$DEMOS)
+    fi
+    # Every type on the same playouts, steps, batch and checkpoints.
     # shellcheck disable=SC2086
-    $BIN/lerobot-train --policy.type="$TYPE" "${TYPE_ARGS[@]}" --policy.device=cpu --policy.push_to_hub=false --policy.n_demos=5 \
-      --policy.aux_state_weight=1.0 --policy.vision_lr=1e-3 --policy.dropout=0.0 --policy.train_window=8 \
-      --policy.ema_decay="$EMA" "${AUG[@]}" $EXTRA \
-      --policy.demo_root=$DATA/${TASK}_base_$DEMOS --policy.demo_repo_id=local/scan_${TASK}_base_$DEMOS \
+    $BIN/lerobot-train "${policy[@]}" --policy.device=cpu --policy.push_to_hub=false "${AUG[@]}" $EXTRA \
       --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
       --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
       --output_dir=$OUT/train
