@@ -35,7 +35,7 @@ from gym_scan.collect_plan import parse_env_indices
 from gym_scan.scenes import SCENE_MODES
 from lerobot_scan.protocol.cli import exit_without_teardown
 from lerobot_scan.protocol.fewshot_eval import NUM_STAGES, FewShotRun
-from lerobot_scan.protocol.preflight import LEROBOT_TYPES, POLICY_TYPES, check_checkpoint, check_demos
+from lerobot_scan.protocol.preflight import EVALUATED_TYPES, check_checkpoint, check_demos
 from lerobot_scan.protocol.report import summarize_eval_info, write_json_atomic
 
 
@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     names = [name for name, _, _ in args.set]
     finished = finished_checkpoints(args.train_dir)
     try:  # the sets' demos against the newest checkpoint, before any lerobot-eval starts
-        config = check_checkpoint(finished[-1][1], (*POLICY_TYPES, *LEROBOT_TYPES)) if finished else None
+        config = check_checkpoint(finished[-1][1], EVALUATED_TYPES) if finished else None
         for _, root, envs in args.set if config else []:
             split = set_split(root)
             indices = list(parse_env_indices(envs, len(ENVIRONMENTS[split])))

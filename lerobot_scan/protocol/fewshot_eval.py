@@ -35,7 +35,7 @@ from gym_scan.bowls import ENVIRONMENTS, get_environment, reverse_environment
 from gym_scan.collect_plan import parse_env_indices
 from gym_scan.scenes import SCENE_MODES
 from lerobot_scan.protocol.cli import exit_without_teardown
-from lerobot_scan.protocol.preflight import LEROBOT_TYPES, POLICY_TYPES, check_checkpoint, check_demos
+from lerobot_scan.protocol.preflight import EVALUATED_TYPES, POLICY_TYPES, check_checkpoint, check_demos
 from lerobot_scan.protocol.provenance import policy_obs_type, result_provenance
 from lerobot_scan.protocol.report import format_mean_std, summarize_eval_info, write_json_atomic
 from lerobot_scan.protocol.swap import write_swapped_demos
@@ -49,7 +49,7 @@ def env_obs_type(policy_path: Path) -> str:
     return "state" if policy_obs_type(config) == "state" else "pixels_agent_pos"
 
 
-def reads_demos_flags(policy_path: Path) -> bool:
+def takes_demo_flags(policy_path: Path) -> bool:
     """Whether the checkpoint is one of ours (it takes ``--policy.n_demos`` and the demo flags; BC ignores
     them) rather than one of LeRobot's own demo-blind policies."""
     return json.loads((Path(policy_path) / "config.json").read_text()).get("type") in POLICY_TYPES
@@ -125,7 +125,7 @@ class FewShotRun:
     def eval_args(self, shots: int, output_dir: Path, env_indices: list[int] | None = None) -> list[str]:
         """The `lerobot-eval` flags of one K-shot run over ``env_indices`` (default: the run's)."""
         env_indices = self.env_indices if env_indices is None else env_indices
-        ours = reads_demos_flags(self.policy_path)
+        ours = takes_demo_flags(self.policy_path)
         demos = [
             f"--policy.n_demos={shots}",
             f"--policy.demo_root={self.demo_root}",
@@ -378,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     try:  # before any process starts: one line naming the problem, exit 2
         if args.videos_per_env < 0:
             raise ValueError(f"--videos-per-env must be >= 0, not {args.videos_per_env}")
-        config = check_checkpoint(args.policy_path, (*POLICY_TYPES, *LEROBOT_TYPES))
+        config = check_checkpoint(args.policy_path, EVALUATED_TYPES)
         if args.trained_weights and config["type"] not in POLICY_TYPES:
             raise ValueError(f"--trained-weights is for our policies' EMA; a {config['type']!r} has none.")
         demo_envs = env_indices

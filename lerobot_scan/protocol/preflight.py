@@ -22,6 +22,7 @@ POLICY_TYPES = ("scan", "bc", "taskemb", "tanet", "metabc")  # ours, with the de
 # LeRobot's own policies, demo-blind, trained on the same playouts: the peer a LeRobot user would pick
 # (Diffusion Policy would need `diffusers`, which LeRobot leaves to its `[diffusion]` extra: not installed).
 LEROBOT_TYPES = ("act",)
+EVALUATED_TYPES = (*POLICY_TYPES, *LEROBOT_TYPES)  # what the meta-test commands take
 
 
 def check_checkpoint(policy_path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict[str, Any]:

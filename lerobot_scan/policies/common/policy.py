@@ -274,10 +274,15 @@ class DemoConditionedPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
         """(B, 1, A) normalised action for a single-timestep batch (images (B, C, H, W), state (B, S))."""
-        if self.training:  # called every env step: re-entering eval mode walks every module
-            self.eval()
+        self._eval_mode()
         self.check_inputs(batch)
         return self._act(batch).to_action()[:, None]
+
+    def _eval_mode(self) -> None:
+        """Eval mode (the EMA swapped in) if not in it yet: an env step's action would otherwise walk every
+        module to set a mode that is already set."""
+        if self.training:
+            self.eval()
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Any], **kwargs) -> Tensor:

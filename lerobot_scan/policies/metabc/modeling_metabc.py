@@ -221,8 +221,7 @@ class MetaBCPolicy(DemoConditionedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs) -> Tensor:
         """(B, 1, A) normalised action for a single-timestep batch, each task with its adapted action head."""
-        if self.training:  # called every env step: re-entering eval mode walks every module
-            self.eval()
+        self._eval_mode()
         self.check_inputs(batch)
         emb_p, emb_crp = self._encode_playout(batch, flat=lambda x: x)
         b = emb_p.shape[0]
