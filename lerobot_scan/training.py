@@ -16,7 +16,10 @@ from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.policies.pretrained import PreTrainedPolicy
 
+from lerobot_scan import column_queries
 from lerobot_scan.task_batches import TaskBatchSampler
+
+column_queries.install()  # as the plugin does inside lerobot-train
 
 
 @dataclass
