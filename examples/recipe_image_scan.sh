@@ -25,10 +25,12 @@
 # its own playout folder; split: the split's colour; the demos keep the split's colours either way),
 # TASK_BATCHES (1: every batch of 8 windows from one task, one draw of demos per step, paper Algorithm 1;
 # 3.7x SCAN's training speed, results/benchmarks/train_task_batches.txt, the default; 0 = LeRobot's mixed
-# order; without the EMA one-task batches swing, results/image_track/task_batches/).
+# order; without the EMA one-task batches swing, results/image_track/task_batches/), TRAIN_THREADS and
+# LOADER_WORKERS (lerobot-train's torch threads and --num_workers, 1 and 1 by default; keep them across a
+# resume: another thread count changes the float sums, so the continuation is not the same run to the bit).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread: 2 threads + the loader thrash 2 cores
+export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 OMP_NUM_THREADS=1  # one thread a process: 2 processes share 2 cores
 BIN=.venv/bin
 source examples/recipe_lib.sh
 TASK=${TASK:-pp}
@@ -59,6 +61,8 @@ EXTRA=${EXTRA:-}
 SEED=${SEED:-1}
 HUE=${HUE:-0}
 TASK_BATCHES=${TASK_BATCHES:-1}
+TRAIN_THREADS=${TRAIN_THREADS:-1}
+LOADER_WORKERS=${LOADER_WORKERS:-1}
 AUG=()
 # = --batch_size below; ACT (LeRobot's) samples in LeRobot's own order
 if [ "$TASK_BATCHES" = 1 ] && [ "$TYPE" != act ]; then AUG+=(--policy.windows_per_task=8); fi
@@ -86,7 +90,7 @@ train() {
   need_datasets "$PLAYOUTS" $DATA/${TASK}_base_$DEMOS
   local last=$OUT/train/checkpoints/last/pretrained_model/train_config.json
   if [ -f "$last" ]; then
-    $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
+    OMP_NUM_THREADS=$TRAIN_THREADS $BIN/lerobot-train --config_path="$last" --resume=true --steps="$STEPS"
   else
     local -a policy
     if [ "$TYPE" = act ]; then
@@ -105,9 +109,9 @@ train() {
     fi
     # Every type on the same playouts, steps, batch and checkpoints.
     # shellcheck disable=SC2086
-    $BIN/lerobot-train "${policy[@]}" --policy.device=cpu --policy.push_to_hub=false "${AUG[@]}" $EXTRA \
-      --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
-      --batch_size=8 --num_workers=1 --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
+    OMP_NUM_THREADS=$TRAIN_THREADS $BIN/lerobot-train "${policy[@]}" --policy.device=cpu --policy.push_to_hub=false \
+      "${AUG[@]}" $EXTRA --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
+      --batch_size=8 --num_workers="$LOADER_WORKERS" --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
       --output_dir=$OUT/train
   fi
 }
