@@ -10,6 +10,9 @@ keeps the column-wise transform): the same tensors at a fifth of the cost (``ben
 
 :func:`install` (from the plugin's import and :mod:`lerobot_scan.training`) adds the fix to LeRobot's
 ``DatasetReader`` only where it lacks it; the methods below are upstream's, unchanged in behaviour.
+``lerobot-train`` loads batches in *spawned* worker processes (its default context), fresh interpreters
+that never import the plugin: a patched reader therefore pickles through :func:`_rebuild`, whose import in
+the worker installs the fix there too.
 """
 
 from __future__ import annotations
@@ -57,6 +60,21 @@ def _query_hf_dataset(self: DatasetReader, query_indices: dict[str, list[int]]) 
     }
 
 
+def _reduce_ex(self: DatasetReader, protocol: int) -> tuple:
+    state = dict(self.__dict__)
+    state.pop("_column_views", None)  # rebuilt on first use
+    state.pop("_column_views_source", None)
+    return _rebuild, (type(self), state)
+
+
+def _rebuild(cls: type, state: dict) -> DatasetReader:
+    """Unpickle a reader, with the fix installed in this process first (a spawned loader worker)."""
+    install()
+    reader = cls.__new__(cls)
+    reader.__dict__.update(state)
+    return reader
+
+
 # LeRobot's own methods, kept for install(False); a LeRobot with upstream's fix needs nothing of this module.
 _LEROBOT = {name: DatasetReader.__dict__[name] for name in ("_get_query_timestamps", "_query_hf_dataset")}
 _NATIVE = hasattr(DatasetReader, "_column_view")
@@ -72,8 +90,11 @@ def install(column_views: bool = True) -> None:
         setattr(DatasetReader, name, method)
     if column_views:
         DatasetReader._column_view = _column_view
-    elif "_column_view" in DatasetReader.__dict__:
-        del DatasetReader._column_view
+        DatasetReader.__reduce_ex__ = _reduce_ex
+    else:
+        for name in ("_column_view", "__reduce_ex__"):
+            if name in DatasetReader.__dict__:
+                delattr(DatasetReader, name)
 
 
 __all__ = ["install"]

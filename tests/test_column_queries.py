@@ -4,6 +4,7 @@ decoded."""
 
 from __future__ import annotations
 
+import pickle
 import subprocess
 import sys
 
@@ -112,3 +113,25 @@ def test_lerobots_plugin_discovery_installs_it() -> None:
         "assert hasattr(DatasetReader, '_column_view')\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_a_spawned_loader_worker_gets_it_with_the_dataset(tmp_path) -> None:
+    """``lerobot-train``'s DataLoader workers are spawned: fresh interpreters that never import the plugin.
+    The pickled dataset carries the fix there (and the same samples)."""
+    if column_queries._NATIVE:
+        pytest.skip("this LeRobot has the fix itself: the backport can go")
+    make_synthetic_dataset(tmp_path / "ds", n_tasks=1, episodes_per_task=2, episode_length=6, image_size=16)
+    ds = LeRobotDataset("local/scan_synthetic", root=tmp_path / "ds", delta_timestamps=delta_timestamps([]))
+    column_queries.install()
+    (tmp_path / "ds.pkl").write_bytes(pickle.dumps(ds))
+    child = (
+        "import pickle, sys, torch\n"
+        "from lerobot.datasets.dataset_reader import DatasetReader\n"
+        "assert not hasattr(DatasetReader, '_column_view')\n"
+        "ds = pickle.loads(open(sys.argv[1], 'rb').read())\n"
+        "assert hasattr(DatasetReader, '_column_view'), 'unpickling did not install the fix'\n"
+        "torch.save(ds[3], sys.argv[2])\n"
+    )
+    subprocess.run([sys.executable, "-c", child, str(tmp_path / "ds.pkl"), str(tmp_path / "item.pt")],
+                   check=True, timeout=120)  # fmt: skip
+    assert_same([ds[3]], [torch.load(tmp_path / "item.pt")])
