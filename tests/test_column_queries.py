@@ -17,6 +17,11 @@ from lerobot.datasets import LeRobotDataset
 from lerobot_scan import column_queries
 from lerobot_scan.synthetic import make_synthetic_dataset
 
+# Tests of how the backport is installed; a LeRobot with the fix itself needs none of it.
+backport = pytest.mark.skipif(
+    column_queries._NATIVE, reason="this LeRobot has the fix itself: the backport can go"
+)
+
 # A window policy's query: 4 frames of every camera and the state, 3 actions (fps 10).
 FRAMES, ACTIONS = [0.0, 0.1, 0.2, 0.3], [0.0, 0.1, 0.2]
 
@@ -101,10 +106,9 @@ def test_video_samples_are_lerobots(tmp_path) -> None:
     assert_same(*samples_both_ways(ds, [0, 4, 7, 11]))
 
 
+@backport
 def test_lerobots_plugin_discovery_installs_it() -> None:
     """What ``lerobot-train`` runs before it opens the dataset: its plugin discovery imports our shim."""
-    if column_queries._NATIVE:
-        pytest.skip("this LeRobot has the fix itself: the backport can go")
     code = (
         "from lerobot.utils.import_utils import register_third_party_plugins\n"
         "from lerobot.datasets.dataset_reader import DatasetReader\n"
@@ -115,11 +119,10 @@ def test_lerobots_plugin_discovery_installs_it() -> None:
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
+@backport
 def test_a_spawned_loader_worker_gets_it_with_the_dataset(tmp_path) -> None:
     """``lerobot-train``'s DataLoader workers are spawned: fresh interpreters that never import the plugin.
     The pickled dataset carries the fix there (and the same samples)."""
-    if column_queries._NATIVE:
-        pytest.skip("this LeRobot has the fix itself: the backport can go")
     make_synthetic_dataset(tmp_path / "ds", n_tasks=1, episodes_per_task=2, episode_length=6, image_size=16)
     ds = LeRobotDataset("local/scan_synthetic", root=tmp_path / "ds", delta_timestamps=delta_timestamps([]))
     column_queries.install()
