@@ -8,7 +8,9 @@ Each policy sees ``--states`` playout states per step: windows of ``train_window
 demo-conditioned types (batch = states / W), single states for ACT and for ``scan_w1`` (SCAN without
 windows, the training path before them). Policies run one after the other (DataLoader workers would
 otherwise share the cores); medians over ``--repeats`` steps. Targets: SCAN >= 0.5x BC and >= 10x scan_w1;
-``scan_task`` (SCAN on batches of one task, ``--policy.windows_per_task``) >= 0.8x BC.
+``scan_task`` (SCAN on batches of one task, ``--policy.windows_per_task``) >= 0.8x BC. The demo-reading
+types' demo banks are decoded before the timed steps, as a run of thousands of steps has them after its first
+few hundred (``--cold-demos``: a run's first steps, where each draw decodes its demos).
 
 The default dataset is synthetic with 37 tasks (the number of distinct environments that made SCAN's
 demo encoding dominate), 6 episodes each, ~40 frames, 64 px; ``--root`` times a real dataset instead.
@@ -75,12 +77,22 @@ def policy_configs(
     }
 
 
-def time_policy(cfg: PreTrainedConfig, repo_id: str, root: Path, states: int, args) -> tuple[float, float]:
-    """Median seconds per step and the mean number of real (unpadded) states per step."""
+def time_policy(
+    cfg: PreTrainedConfig, repo_id: str, root: Path, states: int, args
+) -> tuple[float, float, str]:
+    """Median seconds per step, the mean number of real (unpadded) states per step, and a note on the demo
+    bank's warm-up (empty for policies that read no demos)."""
     window = getattr(cfg, "train_window", 1)
     setup = make_training_setup(
         cfg, repo_id, root, max(1, states // window), seed=0, num_workers=args.num_workers
     )
+    note = ""
+    if getattr(setup.policy, "uses_demos", False) and not args.cold_demos:
+        # A run decodes each demo episode once, on first draw, and keeps it: in the steps timed here
+        # (a dozen) nearly every draw would be a first one, which a run of thousands of steps never sees.
+        start = time.perf_counter()
+        n = setup.policy.demo_bank.preload()
+        note = f" (demo bank: {n} episodes decoded first, {time.perf_counter() - start:.1f} s, once a run)"
     optim = torch.optim.Adam(setup.policy.get_optim_params(), lr=1e-4)
     setup.policy.train()
     batches = setup.batches()
@@ -96,7 +108,7 @@ def time_policy(cfg: PreTrainedConfig, repo_id: str, root: Path, states: int, ar
             times.append(time.perf_counter() - start)
             pad = batch[f"{ACTION}_is_pad"]
             real.append(float((~pad[:, :window]).sum()))  # ACT: its chunk's first action, always real
-    return statistics.median(times), statistics.mean(real)
+    return statistics.median(times), statistics.mean(real), note
 
 
 def main() -> None:
@@ -118,6 +130,11 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", default=None, help="subset of the policies")
     parser.add_argument("--obs-type", choices=["images", "state"], default="images", help="policy track")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument(
+        "--cold-demos",
+        action="store_true",
+        help="time the first steps of a run, demos decoded as drawn (default: the demo bank warmed first)",
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -142,15 +159,16 @@ def main() -> None:
         for name, cfg in configs.items():
             if args.only and name not in args.only:
                 continue
-            seconds, real = time_policy(cfg, args.repo_id, root, args.states, args)
+            seconds, real, note = time_policy(cfg, args.repo_id, root, args.states, args)
             results[name] = (seconds, real, real / seconds)
-            print(f"  {name}: {seconds:.3f} s/step, {real / seconds:.1f} states/s", flush=True)
+            print(f"  {name}: {seconds:.3f} s/step, {real / seconds:.1f} states/s{note}", flush=True)
 
     source = root if args.root else "synthetic: 37 tasks x 6 episodes x 38-42 frames, 64 px"
     print(f"dataset {args.repo_id} ({source}); {args.obs_type} track; {args.states} states/step, "
           f"W = {args.window}, "
           f"demo frames {args.demo_frames or 'preset'}, "
           f"{args.num_workers} DataLoader worker(s), {torch.get_num_threads()} torch thread(s), "
+          f"demos {'decoded as drawn' if args.cold_demos else 'decoded before timing'}, "
           f"median of {args.repeats} steps")  # fmt: skip
     print(f"{'policy':<12} {'s/step':>7} {'real states':>12} {'states/s':>9} {'x BC':>6}")
     bc = results.get("bc", (0, 0, float("nan")))[2]

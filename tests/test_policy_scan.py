@@ -109,6 +109,8 @@ def test_demo_bank_groups_by_task_and_excludes(dataset_root):
     frames = bank.frames(episodes[0])
     assert frames.dtype == torch.uint8 and frames.shape[1:] == (4, 16, 16) and frames.shape[0] == 6
     assert bank.frames(episodes[0]) is frames  # cached
+    assert bank.preload() == 9 and len(bank._frames) == 9  # every episode of the 3 tasks, once
+    assert bank.frames(episodes[0]) is frames
     assert bank.eval_demos("synthetic task 1", 2, seed=0) == bank.eval_demos("synthetic task 1", 2, seed=0)
     with pytest.raises(ValueError, match="synthetic task 0"):
         bank.episodes_of("stack the blue cube")

@@ -163,6 +163,14 @@ class DemoBank:
             self._frames[episode] = self._decode(episode)
         return self._frames[episode]
 
+    def preload(self) -> int:
+        """Decode every episode now rather than on first use; returns their number. A training run draws
+        each of them within its first few hundred steps and keeps them, so a benchmark of a run's steady
+        pace warms the bank first."""
+        for ep in self._rows:
+            self.frames(ep)
+        return len(self._rows)
+
     def sample(self, task: str, k: int, rng: np.random.Generator, exclude: Sequence[int] = ()) -> list[int]:
         """Draw up to ``k`` distinct episodes of ``task`` other than ``exclude``.
 

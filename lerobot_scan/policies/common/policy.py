@@ -311,6 +311,11 @@ class DemoConditionedPolicy(PreTrainedPolicy):
     # Demonstrations.
 
     @property
+    def uses_demos(self) -> bool:
+        """Whether the policy reads demos (False for BC, whose demo module is absent)."""
+        return self._uses_demos
+
+    @property
     def demo_bank(self) -> DemoBank:
         """The demo dataset, opened on first use."""
         if self._demo_bank is None:
