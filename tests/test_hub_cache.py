@@ -124,8 +124,30 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
     assert overall["n_episodes"] == 4 and overall["pc_success"] == 100.0
 
 
+@pytest.fixture(scope="module")
+def novel_demos(tmp_path_factory: pytest.TempPathFactory):
+    """Five fresh UR5e image demos of a novel environment and of its reverse, collected once per (task,
+    environment) by the real `gym-scan-collect` and shared by the policies tested there."""
+    folders: dict[tuple[str, int, int], Path] = {}
+
+    def collect(task: str, env_index: int, reverse: int) -> Path:
+        key = (task, env_index, reverse)
+        if key not in folders:
+            root = tmp_path_factory.mktemp(f"demos_{task}_{env_index}") / "demos"
+            subprocess.run([str(Path(sys.executable).parent / "gym-scan-collect"), "--task", task,
+                            "--split", "novel", "--robot", "ur5e", "--env-indices", f"{env_index},{reverse}",
+                            "--episodes-per-env", "5", "--seed", "100", "--workers", "1",
+                            "--root", str(root)],
+                           check=True, env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"},
+                           capture_output=True)  # fmt: skip
+            folders[key] = root
+        return folders[key]
+
+    return collect
+
+
 @pytest.mark.parametrize("name", sorted(IMAGE_POLICIES))
-def test_shipped_image_policy_reads_its_demos_in_lerobot_eval(name: str, tmp_path: Path) -> None:
+def test_shipped_image_policy_reads_its_demos_in_lerobot_eval(name: str, novel_demos, tmp_path: Path) -> None:
     """`checkpoints/scan_pp_image`, `scan_ppp_image`, `taskemb_pp_image` and `tanet_pp_image` (images only,
     results/image_track/) succeed on a novel environment they never saw from 5 fresh UR5e image demos, and
     fail when the demos are the reverse environment's (same scene, other bowl): they read them. The real
@@ -143,11 +165,7 @@ def test_shipped_image_policy_reads_its_demos_in_lerobot_eval(name: str, tmp_pat
     assert policy.config.obs_type == "images" and policy.config.demo_root is None
     assert "/work/" not in (folder / "config.json").read_text()
     bin_dir, env = Path(sys.executable).parent, {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
-    demos = tmp_path / "demos"
-    subprocess.run([str(bin_dir / "gym-scan-collect"), "--task", task, "--split", "novel", "--robot", "ur5e",
-                    "--env-indices", f"{env_index},{reverse}", "--episodes-per-env", "5", "--seed", "100",
-                    "--workers", "1", "--root", str(demos)],
-                   check=True, env=env, capture_output=True)  # fmt: skip
+    demos = novel_demos(task, env_index, reverse)
     successes, picks = {}, {}
     for swap in (False, True):
         out = tmp_path / f"eval_swap{int(swap)}"
