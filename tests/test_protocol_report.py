@@ -358,13 +358,13 @@ def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path)
     paired = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(paired)
 
-    def run(name: str, per_env: dict[int, list[bool]], seed: int = 1000) -> Path:
+    def run(name: str, per_env: dict[int, list[bool]], seed: int = 1000, swapped: bool = False) -> Path:
         info = _eval_info({e: (s, [2.0 * x for x in s]) for e, s in per_env.items()})
         summary = summarize_eval_info(info, num_stages=2)
         assert summary["per_env"]["0"]["successes"] == per_env[0]
         head = {"seed": seed, "scenes": "pair", "split": "novel", "task": "ScanPickPlace-v0"}
         write_json_atomic(
-            tmp_path / name / "results.json", {**head, "swapped_demos": False, "shots": {"5": summary}}
+            tmp_path / name / "results.json", {**head, "swapped_demos": swapped, "shots": {"5": summary}}
         )
         return tmp_path / name
 
@@ -376,6 +376,13 @@ def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path)
     assert result["mcnemar_p"] == 0.5  # 2 discordant trials, both one way: 2 * (1/2)^2
     assert paired.main([str(a), str(b)]) == 0
     assert paired.main([str(a), str(run("c", {0: [True]}, seed=7))]) == 2  # other seeds: other scenes
+    swap = run("swap", {0: [True, True], 1: [False, True]}, swapped=True)  # its swap control
+    assert paired.main([str(a), str(swap)]) == 2  # other demos, refused unless asked for
+    assert paired.main([str(a), str(swap), "--swap-control", "--out", str(tmp_path / "ctl")]) == 0
+    record = json.loads((tmp_path / "ctl.json").read_text())
+    counts = (record["both"], record["only_a"], record["only_b"], record["swapped_demos"])
+    assert counts == (2, 1, 1, [False, True])
+    assert paired.main([str(swap), str(a), "--swap-control"]) == 2  # the control goes second
 
 
 @pytest.mark.parametrize(("split", "fine_tuned"), [("base", False), ("novel", True)])

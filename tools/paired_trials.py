@@ -10,6 +10,10 @@ Each run is a `scan-fewshot-eval` output folder: per-trial outcomes come from it
     .venv/bin/python tools/paired_trials.py outputs/images/scan_pp_hue/test_ur5e_t5 \\
         outputs/images/shipped/scan_pp_image_pair_t10 --labels hue shipped \\
         --out results/image_track/colour_jitter/paired
+
+With ``--swap-control`` the second run may be the first's swap control (``--swap-demos``: the same scenes,
+each environment given its reverse's demos) and nothing else: a policy that reads its demos succeeds on other
+trials there, one that ignores them on the same ones.
 """
 
 from __future__ import annotations
@@ -80,11 +84,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shots", default="5")
     p.add_argument("--labels", nargs=2, default=None)
     p.add_argument("--out", type=Path, default=None, help="writes OUT.json")
+    p.add_argument(
+        "--swap-control",
+        action="store_true",
+        help="run_b is run_a's swap control (same scenes, the reverse environments' demos)",
+    )
     args = p.parse_args(argv)
     label_a, label_b = args.labels or (args.run_a.name, args.run_b.name)
     try:
         (a, head_a), (b, head_b) = trials(args.run_a, args.shots), trials(args.run_b, args.shots)
         differ = [k for k in head_a if head_a[k] != head_b[k]]
+        if args.swap_control:  # the swap keeps every scene: only the demos, and so the target, change
+            if head_a["swapped_demos"] or not head_b["swapped_demos"]:
+                raise ValueError(f"{args.run_b} is not the swap control of {args.run_a}")
+            differ.remove("swapped_demos")
         if differ:  # other seeds or scene keying: trial i is not the same scene in both
             raise ValueError(f"the runs differ in {', '.join(differ)}: their trials are not the same scenes")
         result = compare(a, b)
@@ -105,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             "b": str(args.run_b),
             "labels": [label_a, label_b],
             **head_a,
+            "swapped_demos": [head_a["swapped_demos"], head_b["swapped_demos"]],
             **result,
         }
         args.out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
