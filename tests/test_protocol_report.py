@@ -385,6 +385,31 @@ def test_paired_trials_compare_two_meta_tests_on_the_same_trials(tmp_path: Path)
     assert paired.main([str(swap), str(a), "--swap-control"]) == 2  # the control goes second
 
 
+def test_scene_orders_tell_a_demo_reader_from_a_scene_driven_choice(tmp_path: Path) -> None:
+    """tools/scene_orders.py pairs each environment's trial i with its reverse's (the same scene, the other
+    bowl the target) and counts scenes won in both orders, one or neither; shared scenes are refused."""
+    import importlib.util
+
+    from gym_scan.bowls import ENVIRONMENTS, reverse_environment
+
+    spec = importlib.util.spec_from_file_location(
+        "orders", Path(__file__).parent.parent / "tools/scene_orders.py"
+    )
+    orders = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(orders)
+    envs = ENVIRONMENTS["novel"]
+    rev = envs.index(reverse_environment(envs[0]))
+    per_env = {"0": {"successes": [True, True, False]}, str(rev): {"successes": [True, False, False]}}
+    results = {"scenes": "pair", "split": "novel", "shots": {"5": {"per_env": per_env}}}
+    assert orders.scene_orders(results) == {"both": 1, "one": 1, "neither": 1}
+    with pytest.raises(ValueError, match="not keyed on the bowl pair"):
+        orders.scene_orders({**results, "scenes": "shared"})
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "results.json").write_text(json.dumps(results))
+    assert orders.main([str(tmp_path / "run"), "--out", str(tmp_path / "o.json")]) == 0
+    assert json.loads((tmp_path / "o.json").read_text())["both"] == 1
+
+
 @pytest.mark.parametrize(("split", "fine_tuned"), [("base", False), ("novel", True)])
 def test_provenance_tells_a_continuation_from_the_papers_fine_tuning(tmp_path, split, fine_tuned):
     """Started from another policy: on base data it is a continuation (``init_from``), on the novel
