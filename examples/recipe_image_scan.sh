@@ -14,8 +14,8 @@
 # own ACT (TYPE=act: demo-blind, the peer a LeRobot user would pick; no EMA, LeRobot's sample order).
 # Run it whole, or one step:
 #   bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune|park]
-# (park: the run's last checkpoint into parked/, to commit when a training outlives a session; `train`
-# resumes from it on a machine that lacks the run.)
+# (park: the run's last checkpoint, and the weights of the last VAL_LAST of STEPS that exist, into parked/,
+# to commit when a training outlives a session; `train` resumes from it on a machine that lacks the run.)
 # Knobs: TYPE (policy type, scan by default), TASK, DEMOS (the demos' arm: ur5e, the different expert, by
 # default; panda: the same expert, whose demos carry the agent's own actions, so `finetune` can run the
 # paper's fine-tuned rows: every novel env's K demos, 100 steps at lr 2e-5, then its meta-test), OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
@@ -174,7 +174,7 @@ case "${1:-all}" in
   validate) validate ;;
   test) test_best ;;
   finetune) finetune ;;
-  park) park_run "$OUT/train" ;;
+  park) park_run "$OUT/train" $((STEPS - (VAL_LAST - 1) * 1000)) ;;  # --save_freq=1000
   all) collect; train; validate; test_best ;;
   *) echo "usage: bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune|park]" >&2; exit 2 ;;
 esac

@@ -28,20 +28,28 @@ PARKED=${PARKED:-parked}  # in the repo: a run's last checkpoint, committed so a
 park_run() {
   # Copies the run in $1 (a lerobot-train output dir)'s last checkpoint (weights, optimizer, RNG, demo draws)
   # to $PARKED/<its path below outputs/>/<step>, replacing an older one; written aside, then moved in place.
-  local train=$1 last=$1/checkpoints/last dest step
+  # Earlier checkpoints from step $2 on keep their weights too (the candidates of `validate --last`).
+  local train=$1 keep_from=${2:-0} last=$1/checkpoints/last dest step ckpt
   if [ ! -L "$last" ]; then echo "$(basename "$0"): no checkpoint to park in $train" >&2; exit 2; fi
   step=$(readlink "$last") dest=$PARKED/${train#outputs/}
   rm -rf "$dest.tmp" && mkdir -p "$dest.tmp" && cp -r "$train/checkpoints/$step" "$dest.tmp/"
+  for ckpt in "$train"/checkpoints/[0-9]*; do
+    ckpt=$(basename "$ckpt")
+    if [ "$ckpt" != "$step" ] && [ $((10#$ckpt)) -ge "$keep_from" ]; then
+      mkdir -p "$dest.tmp/$ckpt" && cp -r "$train/checkpoints/$ckpt/pretrained_model" "$dest.tmp/$ckpt/"
+    fi
+  done
   rm -rf "$dest" && mv "$dest.tmp" "$dest"
-  echo "parked step $step of $train in $dest: commit it; 'train' resumes from it on a machine without the run"
+  echo "parked $(ls "$dest" | tr '\n' ' ')of $train in $dest (step $step resumable): commit it;" \
+    "'train' resumes from it on a machine without the run"
 }
 
 unpark_run() {
-  # The reverse, done by `train` when $1 has no checkpoint and a parked one exists: the checkpoint goes back to
-  # $1/checkpoints/<step>, with `last` pointing at it, as lerobot-train left it.
+  # The reverse, done by `train` when $1 has no checkpoint and a parked one exists: the checkpoints go back to
+  # $1/checkpoints/, `last` pointing at the latest, as lerobot-train left them.
   local train=$1 src=$PARKED/${1#outputs/} step
   [ -d "$src" ] && [ ! -e "$train/checkpoints/last" ] || return 0
-  step=$(basename "$(find "$src" -mindepth 1 -maxdepth 1 -type d | head -1)")
-  mkdir -p "$train/checkpoints" && cp -r "$src/$step" "$train/checkpoints/" && ln -s "$step" "$train/checkpoints/last"
+  step=$(ls "$src" | sort | tail -1)
+  mkdir -p "$train/checkpoints" && cp -r "$src"/* "$train/checkpoints/" && ln -s "$step" "$train/checkpoints/last"
   echo "resuming from the parked step $step ($src)"
 }

@@ -259,26 +259,33 @@ def test_protocol_commands_exit_with_their_code_and_output_but_no_teardown():
 
 
 def test_a_parked_checkpoint_resumes_on_a_machine_without_the_run(tmp_path):
-    """`park` copies a run's last checkpoint into the repo (to commit when a training outlives a session);
-    the recipe's `train` puts it back, `last` link included, where the run's folder is missing."""
+    """`park` copies a run's last checkpoint, and the weights of the validation's candidates (the last
+    VAL_LAST checkpoints of STEPS), into the repo, to commit when a training outlives a session; the
+    recipe's `train` puts them back, `last` link included, where the run's folder is missing."""
     train = tmp_path / "out" / "train"
-    step = train / "checkpoints" / "002000"
-    for part in ("pretrained_model/model.safetensors", "training_state/training_step.json"):
-        (step / part).parent.mkdir(parents=True, exist_ok=True)
-        (step / part).write_text(part)
-    (train / "checkpoints" / "last").symlink_to("002000")
-    env = {**os.environ, "OUT": str(tmp_path / "out"), "PARKED": str(tmp_path / "parked")}
+    for step in ("001000", "002000", "003000"):
+        for part in ("pretrained_model/model.safetensors", "training_state/training_step.json"):
+            (train / "checkpoints" / step / part).parent.mkdir(parents=True, exist_ok=True)
+            (train / "checkpoints" / step / part).write_text(f"{step}/{part}")
+    (train / "checkpoints" / "last").symlink_to("003000")
+    env = {**os.environ, "OUT": str(tmp_path / "out"), "PARKED": str(tmp_path / "parked"), "STEPS": "4000",
+           "VAL_LAST": "3"}  # fmt: skip
     recipe = str(ROOT / "examples" / "recipe_image_scan.sh")
     run = subprocess.run(["bash", recipe, "park"], env=env, capture_output=True, text=True, timeout=60)
-    parked = Path(f"{tmp_path}/parked/{train}/002000")
-    assert run.returncode == 0 and (parked / "training_state" / "training_step.json").is_file(), run.stderr
+    parked = Path(f"{tmp_path}/parked/{train}")
+    assert run.returncode == 0, run.stderr
+    assert sorted(str(p.relative_to(parked)) for p in parked.rglob("*.*")) == [
+        "002000/pretrained_model/model.safetensors",  # a candidate of validate --last 3 at 4,000 steps
+        "003000/pretrained_model/model.safetensors",
+        "003000/training_state/training_step.json",  # only the last one resumes
+    ]
     shutil.rmtree(tmp_path / "out")
     unpark = f"source {ROOT}/examples/recipe_lib.sh && unpark_run {train} && unpark_run {train}"
     run = subprocess.run(["bash", "-c", unpark], env=env, capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0 and run.stdout.count("resuming from the parked step 002000") == 1, run.stderr
-    assert os.readlink(train / "checkpoints" / "last") == "002000"
-    assert (train / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").read_text() == (
-        "pretrained_model/model.safetensors"
+    assert run.returncode == 0 and run.stdout.count("resuming from the parked step 003000") == 1, run.stderr
+    assert os.readlink(train / "checkpoints" / "last") == "003000"
+    assert (train / "checkpoints" / "002000" / "pretrained_model" / "model.safetensors").read_text() == (
+        "002000/pretrained_model/model.safetensors"
     )
     run = subprocess.run(["bash", recipe, "park"], env={**env, "OUT": str(tmp_path / "none")},
                          capture_output=True, text=True, timeout=60)  # fmt: skip
