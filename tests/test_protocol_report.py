@@ -1,6 +1,8 @@
 """The reduction of lerobot-eval results to the paper's numbers (mean ± std over environments, stages)."""
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -487,3 +489,25 @@ def test_lerobot_eval_parses_the_same_config_without_reading_help_text(monkeypat
     with help_text_only_for_help([*argv, "--help"]):
         docstring.get_attribute_docstring(EvalPipelineConfig, "seed")
     assert searched
+
+
+def test_compare_by_bowl_orders_the_bowls_by_luminance_and_counts_every_trial(tmp_path: Path) -> None:
+    """tools/compare_by_bowl.py on two committed PPP meta-tests: the novel bowls darkest first, each bowl's
+    trials as a target (both slots) and success as in tools/success_by_bowl.py, a figure beside the JSON."""
+    tool = Path(__file__).parent.parent / "tools" / "compare_by_bowl.py"
+    image = Path(__file__).parent.parent / "results" / "image_track"
+    runs = [f"scan={image / 'ppp_task_ema/test_ur5e'}", f"bc={image / 'bc_ppp/test_ur5e'}"]
+    proc = subprocess.run([sys.executable, str(tool), *runs, "--out", str(tmp_path / "b")],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    table = json.loads((tmp_path / "b.json").read_text())
+    names = [b["bowl"] for b in table["bowls"]]
+    assert names[0] == "black square" and len(names) == 8
+    assert [b["luminance"] for b in table["bowls"]] == sorted(b["luminance"] for b in table["bowls"])
+    by_bowl = json.loads((image / "bc_ppp/test_ur5e/success_by_bowl.json").read_text())["by_target"]
+    assert table["runs"]["bc"]["success"] == {name: by_bowl[name] for name in names}
+    assert sum(v["episodes"] for v in table["runs"]["scan"]["success"].values()) == 1120
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+    bad = subprocess.run([sys.executable, str(tool), "scan", "--out", str(tmp_path / "c")],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert bad.returncode == 2 and "is not label=eval_dir" in bad.stderr
