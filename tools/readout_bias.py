@@ -2,7 +2,8 @@
 playouts; `lerobot_scan/policies/common/readout.py`) applied to the frames of datasets, against the
 recorded `observation.environment_state`. Per dataset, stage (0: before the grasp, 1: carrying the cube) and
 position, the signed error (bias) and the mean absolute error in cm: a bias that appears on novel bowls and
-not on base ones is a generalisation gap of the visual heads, not of the actor.
+not on base ones is a generalisation gap of the visual heads, not of the actor. And per bowl (``by_bowl``),
+the planar error of its own position over the frames it stands in: a bowl the cameras cannot find.
 
     python tools/readout_bias.py --policy-path checkpoints/scan_pp_image \\
         --dataset novel=data/images/pp_novel_panda_probe \\
@@ -22,9 +23,11 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
 import lerobot_scan
+from gym_scan.bowls import BOWLS
 from gym_scan.dataset import ENV_STATE_KEY
 
 PLANAR = ("_x", "_y")  # the heights are constant; x and y are what a placement needs
+SLOTS = ("front", "rear")
 
 
 def readout_errors(policy, pre, root: Path, episodes: int, batch_size: int) -> dict[str, np.ndarray]:
@@ -38,16 +41,23 @@ def readout_errors(policy, pre, root: Path, episodes: int, batch_size: int) -> d
     dims = [names[i] for i in readout.index.tolist()]
     keep = [j for j, name in enumerate(dims) if name.endswith(PLANAR)]
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
-    errors, stages = [], []
+    errors, stages, colours = [], [], []
+    rgb = {slot: [names.index(f"{slot}_bowl_{c}") for c in "rgb"] for slot in SLOTS}
     with torch.inference_mode():
         for batch in loader:
+            colours.append(np.stack([batch[ENV_STATE_KEY][:, rgb[slot]].numpy() for slot in SLOTS], axis=1))
             truth = batch[ENV_STATE_KEY][:, readout.index].float()
             emb_p, emb_crp = policy._encode_playout(pre(dict(batch)), flat=lambda x: x)
             pred = readout.linear(torch.cat([emb_p, emb_crp], dim=-1)) * readout.scale + readout.loc
             errors.append((pred - truth)[:, keep].numpy())
             stages.append(batch["stage"].long().numpy().reshape(-1))
     kept = [dims[j] for j in keep]
-    return {"names": kept, "error": np.concatenate(errors), "stage": np.concatenate(stages)}
+    return {
+        "names": kept,
+        "error": np.concatenate(errors),
+        "stage": np.concatenate(stages),
+        "bowl_rgb": np.concatenate(colours),  # (frames, slot, 3): the bowl in each slot, by its colour
+    }
 
 
 def summarise(result: dict[str, np.ndarray]) -> dict[str, dict[str, dict[str, float]]]:
@@ -63,6 +73,26 @@ def summarise(result: dict[str, np.ndarray]) -> dict[str, dict[str, dict[str, fl
             for j, name in enumerate(result["names"])
         }
     return out
+
+
+def bowl_names(rgb: np.ndarray) -> list[str]:
+    """The bowl of each (r, g, b) row: the split's bowl of nearest colour (every bowl's colour is its own)."""
+    bowls = [b for split in BOWLS.values() for b in split]
+    table = np.array([b.rgba[:3] for b in bowls])
+    nearest = np.abs(rgb[:, None, :] - table[None]).sum(-1).argmin(1)
+    return [f"{bowls[i].colour} {bowls[i].shape}" for i in nearest]
+
+
+def summarise_by_bowl(result: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Per bowl: the read-out's mean absolute error (cm) of its own planar position, over every frame in which
+    it stands in either slot: a bowl the cameras cannot find has a large error whatever its slot."""
+    out: dict[str, list[np.ndarray]] = {}
+    for k, slot in enumerate(SLOTS):
+        cols = [result["names"].index(f"{slot}_bowl{axis}") for axis in PLANAR]
+        dist = np.hypot(*result["error"][:, cols].T)
+        for name, d in zip(bowl_names(result["bowl_rgb"][:, k]), dist, strict=True):
+            out.setdefault(name, []).append(d)
+    return {name: {"frames": len(d), "mae_cm": 100 * float(np.mean(d))} for name, d in sorted(out.items())}
 
 
 def main() -> None:
@@ -83,11 +113,15 @@ def main() -> None:
     summary = {"policy_path": str(args.policy_path), "datasets": {}}
     for spec in args.dataset:
         name, root = spec.split("=", 1)
-        result = summarise(readout_errors(policy, pre, Path(root), args.episodes, args.batch_size))
-        summary["datasets"][name] = {"root": root, **result}
+        errors = readout_errors(policy, pre, Path(root), args.episodes, args.batch_size)
+        result = summarise(errors)
+        by_bowl = summarise_by_bowl(errors)
+        summary["datasets"][name] = {"root": root, **result, "by_bowl": by_bowl}
         for stage, dims in result.items():
             cells = ", ".join(f"{d} {v['bias_cm']:+.1f}/{v['mae_cm']:.1f}" for d, v in dims.items())
             print(f"{name} {stage} (bias/MAE cm): {cells}", flush=True)
+        cells = ", ".join(f"{bowl} {v['mae_cm']:.1f}" for bowl, v in by_bowl.items())
+        print(f"{name} by bowl (planar error of its position, cm): {cells}", flush=True)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(summary, indent=2) + "\n")
