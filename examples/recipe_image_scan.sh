@@ -59,6 +59,7 @@ TRIALS=${TRIALS:-20}
 CONTROL_TRIALS=${CONTROL_TRIALS:-5}
 BATCH=${BATCH:-10}
 VAL_LAST=${VAL_LAST:-4}
+SAVE_FREQ=1000  # checkpoints: validate chooses among them, park keeps the candidates
 EXTRA=${EXTRA:-}
 SEED=${SEED:-1}
 HUE=${HUE:-0}
@@ -114,7 +115,7 @@ train() {
     # shellcheck disable=SC2086
     OMP_NUM_THREADS=$TRAIN_THREADS $BIN/lerobot-train "${policy[@]}" --policy.device=cpu --policy.push_to_hub=false \
       "${AUG[@]}" $EXTRA --dataset.repo_id="$PLAYOUT_ID" --dataset.root="$PLAYOUTS" \
-      --batch_size=8 --num_workers="$LOADER_WORKERS" --steps="$STEPS" --save_freq=1000 --log_freq=50 --seed="$SEED" \
+      --batch_size=8 --num_workers="$LOADER_WORKERS" --steps="$STEPS" --save_freq=$SAVE_FREQ --log_freq=50 --seed="$SEED" \
       --output_dir=$OUT/train
   fi
 }
@@ -174,7 +175,7 @@ case "${1:-all}" in
   validate) validate ;;
   test) test_best ;;
   finetune) finetune ;;
-  park) park_run "$OUT/train" $((STEPS - (VAL_LAST - 1) * 1000)) ;;  # --save_freq=1000
+  park) park_run "$OUT/train" $((STEPS - (VAL_LAST - 1) * SAVE_FREQ)) ;;
   all) collect; train; validate; test_best ;;
   *) echo "usage: bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune|park]" >&2; exit 2 ;;
 esac

@@ -67,9 +67,9 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(1.2 * len(bowls) + 2, 3.6))
     width = 0.8 / len(runs)
     for i, (label, run) in enumerate(table["runs"].items()):
-        rates = [100 * (run["success"][bowl_name(b)] or {"success": 0})["success"] for b in bowls]  # none: 0
+        rates = [100 * (run["success"][name] or {"success": 0})["success"] for name in names]  # none: 0
         ax.bar([x + (i - (len(runs) - 1) / 2) * width for x in range(len(bowls))], rates, width, label=label)
-    ax.set_xticks(range(len(bowls)), [bowl_name(b).replace(" ", "\n", 1) for b in bowls], fontsize=8)
+    ax.set_xticks(range(len(bowls)), [name.replace(" ", "\n", 1) for name in names], fontsize=8)
     for tick, bowl in zip(ax.get_xticklabels(), bowls, strict=True):
         tick.set_bbox({"facecolor": bowl.rgba[:3], "alpha": 0.6, "pad": 2, "edgecolor": "none"})
     ax.set_ylabel("success as the target (%)")

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from lerobot.datasets import LeRobotDataset
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+from success_by_bowl import bowl_name  # tools/ is on sys.path when run
 
 import lerobot_scan
 from gym_scan.bowls import BOWLS
@@ -80,7 +81,7 @@ def bowl_names(rgb: np.ndarray) -> list[str]:
     bowls = [b for split in BOWLS.values() for b in split]
     table = np.array([b.rgba[:3] for b in bowls])
     nearest = np.abs(rgb[:, None, :] - table[None]).sum(-1).argmin(1)
-    return [f"{bowls[i].colour} {bowls[i].shape}" for i in nearest]
+    return [bowl_name(bowls[i]) for i in nearest]
 
 
 def summarise_by_bowl(result: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
