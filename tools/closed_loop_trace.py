@@ -42,6 +42,13 @@ def main() -> None:
     )
     p.add_argument("--frames", type=Path, default=None, help="save the cameras at --frame-steps to this PNG")
     p.add_argument("--frame-steps", default="0,6,9,12,18", help="steps shown in --frames")
+    p.add_argument(
+        "--repaint-target",
+        default=None,
+        help="an intervention: repaint the target bowl in the scene, not in the demos, 'r,g,b'...",
+    )
+    p.add_argument("--repaint-from", type=int, default=0, help="...from this step on")
+    p.add_argument("--json", type=Path, default=None, help="write the trial's outcome to this JSON file")
     args = p.parse_args()
     torch.set_num_threads(1)
     frame_steps = [int(t) for t in args.frame_steps.split(",")]
@@ -61,6 +68,9 @@ def main() -> None:
     policy.reset()
     print(f"{scan.task_description} (target slot: {scan.environment.target_slot})")
     for t in range(100):  # the registered time limit; the loop also stops at truncation
+        if args.repaint_target is not None and t == args.repaint_from:
+            repaint_target_bowl(scan, args.repaint_target)
+            obs = scan._observation()  # re-rendered: this step's cameras see the new colour
         batched = {k: {c: v[None] for c, v in obs[k].items()} if isinstance(obs[k], dict) else obs[k][None]
                    for k in obs}  # fmt: skip
         batch = pre(env_pre({**preprocess_observation(batched), "task": [scan.task_description]}))
@@ -84,6 +94,24 @@ def main() -> None:
           f"{np.round(100 * (positions['cube'][:2] - positions['target_bowl'][:2]), 1)} cm")  # fmt: skip
     if shots:
         save_frames(shots, args.frames, scan.task_description)
+    if args.json is not None:
+        outcome = {
+            "env_index": args.env_index, "seed": args.seed, "policy_path": str(args.policy_path),
+            "target": scan.environment.target.colour, "target_slot": scan.environment.target_slot,
+            "repaint_target": args.repaint_target, "repaint_from": args.repaint_from,
+            "success": bool(info["is_success"]), "stages_completed": int(info["stages_completed"]),
+            "steps": t + 1, "end_tcp_minus_target_cm": np.round(offset, 1).tolist(),
+        }  # fmt: skip
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(outcome, indent=1) + "\n")
+
+
+def repaint_target_bowl(scan: gym.Env, rgb: str) -> None:
+    """Every geom of the target bowl's body in ``rgb`` ("r,g,b" in 0-1), opaque; the physics is unchanged."""
+    body = scan.model.body("target_bowl").id
+    geoms = np.flatnonzero(scan.model.geom_bodyid == body)
+    scan.model.geom_rgba[geoms] = [*(float(c) for c in rgb.split(",")), 1.0]
+    print(f"repainted the target bowl's {len(geoms)} geoms {rgb}")
 
 
 def save_frames(shots: list[tuple[int, np.ndarray, np.ndarray]], path: Path, title: str) -> None:
