@@ -1,5 +1,5 @@
 """tools/closed_loop_trace.py's repaint intervention: the target bowl in the scene takes the new colour (the
-cameras see it), the distractor and the physics keep theirs."""
+cameras chosen see it, the others the bowl's own), the distractor and the physics keep theirs."""
 
 from __future__ import annotations
 
@@ -30,8 +30,15 @@ def test_repaint_changes_the_target_bowl_only() -> None:
     assert np.array_equal(model.geom_rgba[distractor], before[distractor])
     others = np.setdiff1d(np.arange(model.ngeom), target)
     assert np.array_equal(model.geom_rgba[others], before[others])
-    after = scan._observation()
+    after = trace.observe_repainted(scan, before, ["front", "crop"])
     # The black bowl turned light grey in the front camera (the crop camera looks at the arm's base at reset).
     assert after["pixels"]["front"].mean() > obs["pixels"]["front"].mean() + 1
     assert np.array_equal(after["agent_pos"], obs["agent_pos"])
+    # One camera repainted, the other rendered with the scene's own colours; the repaint stays in the model.
+    crop_only = trace.observe_repainted(scan, before, ["crop"])
+    assert np.array_equal(crop_only["pixels"]["front"], obs["pixels"]["front"])
+    assert np.array_equal(
+        trace.observe_repainted(scan, before, ["front"])["pixels"]["front"], after["pixels"]["front"]
+    )
+    assert np.allclose(model.geom_rgba[target], [0.8, 0.8, 0.8, 1.0])
     env.close()

@@ -47,11 +47,17 @@ def main() -> None:
         default=None,
         help="an intervention: repaint the target bowl in the scene, not in the demos, 'r,g,b'...",
     )
-    p.add_argument("--repaint-from", type=int, default=0, help="...from this step on")
+    p.add_argument("--repaint-from", type=int, default=0, help="...from this step on...")
+    p.add_argument(
+        "--repaint-cameras",
+        default="front,crop",
+        help="...as these cameras see it (the others are rendered with the bowl's own colour)",
+    )
     p.add_argument("--json", type=Path, default=None, help="write the trial's outcome to this JSON file")
     args = p.parse_args()
     torch.set_num_threads(1)
     frame_steps = [int(t) for t in args.frame_steps.split(",")]
+    painted_cameras = args.repaint_cameras.split(",")
     shots: list[tuple[int, np.ndarray, np.ndarray]] = []
 
     config = json.loads((args.policy_path / "config.json").read_text())
@@ -68,9 +74,11 @@ def main() -> None:
     policy.reset()
     print(f"{scan.task_description} (target slot: {scan.environment.target_slot})")
     for t in range(100):  # the registered time limit; the loop also stops at truncation
-        if args.repaint_target is not None and t == args.repaint_from:
-            repaint_target_bowl(scan, args.repaint_target)
-            obs = scan._observation()  # re-rendered: this step's cameras see the new colour
+        if args.repaint_target is not None and t >= args.repaint_from:
+            if t == args.repaint_from:
+                own_colours = repaint_target_bowl(scan, args.repaint_target)
+            if t == args.repaint_from or set(painted_cameras) != set(obs["pixels"]):  # else: env.step's
+                obs = observe_repainted(scan, own_colours, painted_cameras)
         batched = {k: {c: v[None] for c, v in obs[k].items()} if isinstance(obs[k], dict) else obs[k][None]
                    for k in obs}  # fmt: skip
         batch = pre(env_pre({**preprocess_observation(batched), "task": [scan.task_description]}))
@@ -99,6 +107,7 @@ def main() -> None:
             "env_index": args.env_index, "seed": args.seed, "policy_path": str(args.policy_path),
             "target": scan.environment.target.colour, "target_slot": scan.environment.target_slot,
             "repaint_target": args.repaint_target, "repaint_from": args.repaint_from,
+            "repaint_cameras": args.repaint_cameras if args.repaint_target else None,
             "success": bool(info["is_success"]), "stages_completed": int(info["stages_completed"]),
             "steps": t + 1, "end_tcp_minus_target_cm": np.round(offset, 1).tolist(),
         }  # fmt: skip
@@ -106,12 +115,28 @@ def main() -> None:
         args.json.write_text(json.dumps(outcome, indent=1) + "\n")
 
 
-def repaint_target_bowl(scan: gym.Env, rgb: str) -> None:
-    """Every geom of the target bowl's body in ``rgb`` ("r,g,b" in 0-1), opaque; the physics is unchanged."""
+def repaint_target_bowl(scan: gym.Env, rgb: str) -> np.ndarray:
+    """Every geom of the target bowl's body in ``rgb`` ("r,g,b" in 0-1), opaque; the physics is unchanged.
+    Returns the geoms' colours before."""
+    own_colours = scan.model.geom_rgba.copy()
     body = scan.model.body("target_bowl").id
     geoms = np.flatnonzero(scan.model.geom_bodyid == body)
     scan.model.geom_rgba[geoms] = [*(float(c) for c in rgb.split(",")), 1.0]
     print(f"repainted the target bowl's {len(geoms)} geoms {rgb}")
+    return own_colours
+
+
+def observe_repainted(scan: gym.Env, own_colours: np.ndarray, cameras: list[str]) -> dict:
+    """The observation of the current state with the repainted scene in ``cameras`` and the scene's own
+    colours in the other cameras (colour changes no depth)."""
+    obs = scan._observation()
+    if set(cameras) != set(obs["pixels"]):
+        painted = scan.model.geom_rgba.copy()
+        scan.model.geom_rgba[:] = own_colours
+        own = scan._observation()["pixels"]
+        scan.model.geom_rgba[:] = painted
+        obs["pixels"] = {c: obs["pixels"][c] if c in cameras else own[c] for c in obs["pixels"]}
+    return obs
 
 
 def save_frames(shots: list[tuple[int, np.ndarray, np.ndarray]], path: Path, title: str) -> None:
