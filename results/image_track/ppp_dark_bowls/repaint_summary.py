@@ -41,7 +41,7 @@ def plot(rows: dict[str, dict[str, int]], title: str, path: Path) -> None:
         ax.text(1, y, f"{r['success']} / {r['trials']}", va="center", color="white", fontsize=8)
     ax.invert_yaxis()
     ax.set_xlim(0, 100)
-    ax.set_xlabel("trials completing PPP (%)")
+    ax.set_xlabel("trials completing the task (%)")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
