@@ -25,6 +25,9 @@
 # saturation jitter of the playouts' images with LeRobot's image transforms; 0 = none, the default), CUBES
 # (random, the default: each playout's cube painted a colour of its own, gym-scan-collect --cube-colours, into
 # its own playout folder; split: the split's colour; the demos keep the split's colours either way),
+# CROP_JITTER (e.g. 0.5: each crop-camera playout frame's colour channels scaled by gains in [0.5, 1.5] in
+# training, so the release cannot key on the bowl's colour, results/image_track/ppp_dark_bowls/; 0 = none,
+# the default; set OUT for such a run),
 # TASK_BATCHES (1: every batch of 8 windows from one task, one draw of demos per step, paper Algorithm 1;
 # 3.7x SCAN's training speed, results/benchmarks/train_task_batches.txt, the default; 0 = LeRobot's mixed
 # order; without the EMA one-task batches swing, results/image_track/task_batches/), TRAIN_THREADS and
@@ -63,12 +66,14 @@ SAVE_FREQ=1000  # checkpoints: validate chooses among them, park keeps the candi
 EXTRA=${EXTRA:-}
 SEED=${SEED:-1}
 HUE=${HUE:-0}
+CROP_JITTER=${CROP_JITTER:-0}
 TASK_BATCHES=${TASK_BATCHES:-1}
 TRAIN_THREADS=${TRAIN_THREADS:-1}
 LOADER_WORKERS=${LOADER_WORKERS:-1}
 AUG=()
 # = --batch_size below; ACT (LeRobot's) samples in LeRobot's own order
 if [ "$TASK_BATCHES" = 1 ] && [ "$TYPE" != act ]; then AUG+=(--policy.windows_per_task=8); fi
+if [ "$CROP_JITTER" != 0 ]; then AUG+=(--policy.crop_colour_jitter="$CROP_JITTER"); fi
 if [ "$HUE" != 0 ]; then
   # Hue and saturation only: both leave the grey depth image as it is (brightness and contrast would not).
   AUG+=(--dataset.image_transforms.enable=true --dataset.image_transforms.max_num_transforms=2

@@ -13,7 +13,7 @@ from lerobot.utils.constants import ACTION
 from torch.utils.data import default_collate
 
 import lerobot_scan.policies.common.policy as policy_module
-from lerobot_scan.policies.common.visual import random_shift
+from lerobot_scan.policies.common.visual import random_channel_gain, random_shift
 from lerobot_scan.synthetic import RGB_KEY
 from lerobot_scan.training import TrainingSetup, make_training_setup
 
@@ -175,3 +175,24 @@ def test_gripper_changes_get_their_weight(dataset_root):
     expected[:, 1:][(is_open[:, 1:] != is_open[:, :-1]) & real[:, 1:]] = 5.0
     torch.testing.assert_close(weight, expected)
     assert set(weight.unique().tolist()) <= {0.0, 1.0, 5.0}
+
+
+def test_crop_colour_jitter_scales_each_crop_channel_and_leaves_the_front_camera(dataset_root):
+    """random_channel_gain: one gain per image and channel in [1 - j, 1 + j], clamped to [0, 1]; in training
+    the policy applies it to the crop camera's playout frames only (the front camera finds the bowl)."""
+    x = torch.full((4, 3, 5, 5), 0.5)
+    out = random_channel_gain(x, 0.8, generator=torch.Generator().manual_seed(0))
+    gains = out[:, :, 0, 0] / 0.5
+    assert torch.equal(out, gains[:, :, None, None].expand_as(out) * 0.5)  # uniform within a channel
+    assert ((gains >= 0.2) & (gains <= 1.8)).all() and gains.unique().numel() == 12
+    assert random_channel_gain(torch.ones(2, 3, 4, 4), 0.8).max() <= 1
+    assert torch.equal(random_channel_gain(x, 0.0), x)
+    with pytest.raises(ValueError, match="crop_colour_jitter"):
+        scan_tests.small_config(crop_colour_jitter=1.0)
+
+    setup = _setup(dataset_root, crop_colour_jitter=0.5)
+    batch, flat = _batch(setup, [2, 5]), (lambda t: t.flatten(0, 1))
+    with torch.no_grad():
+        plain_p, plain_crp = setup.policy._encode_playout(batch, flat, augment=False)
+        jitter_p, jitter_crp = setup.policy._encode_playout(batch, flat, augment=True)
+    assert torch.equal(jitter_p, plain_p) and not torch.allclose(jitter_crp, plain_crp)

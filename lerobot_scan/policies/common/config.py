@@ -94,6 +94,11 @@ class DemoConditionedConfig(PreTrainedConfig):
         train_window: W, playout states per training sample (1 = single states). See docs/design.md.
         random_shift: DrQ random shift (Kostrikov et al. 2020) of the playout frames in training, in pixels
             (0 = off): replicate-pad and crop back at a random offset, per frame.
+        crop_colour_jitter: j > 0: in training, every playout frame of the crop camera has each colour
+            channel scaled by its own gain, uniform in [1 - j, 1 + j] (0 = off), so what the policy reads from
+            that camera (the release over a bowl) cannot key on the bowl's colour; the front camera, which
+            tells the target bowl from the other by its colour, is left as it is
+            (results/image_track/ppp_dark_bowls/).
         windows_per_task: G > 0: ``lerobot-train`` batches G consecutive windows of one task (set it to the
             ``--batch_size``: a batch of one task, as the paper's Algorithm 1), so one draw of K demos serves
             the whole batch (:mod:`lerobot_scan.task_batches`); 0 = LeRobot's order, tasks mixed.
@@ -161,6 +166,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     # Training samples.
     train_window: int = 16
     random_shift: int = 0
+    crop_colour_jitter: float = 0.0
     windows_per_task: int = 0
 
     # Inputs.
@@ -213,6 +219,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             raise ValueError(f"`appearance_noise` must be >= 0. Got {self.appearance_noise}.")
         if self.random_shift < 0:
             raise ValueError(f"`random_shift` must be >= 0 pixels. Got {self.random_shift}.")
+        if not 0 <= self.crop_colour_jitter < 1:
+            raise ValueError(f"`crop_colour_jitter` must be in [0, 1). Got {self.crop_colour_jitter}.")
         if self.pooling not in POOLINGS:
             raise ValueError(f"`pooling` must be one of {', '.join(POOLINGS)}. Got {self.pooling!r}.")
         if self.aux_state_weight < 0:

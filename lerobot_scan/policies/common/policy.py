@@ -33,7 +33,7 @@ from .ema import PREFIX as EMA_PREFIX
 from .ema import WeightAverage
 from .readout import make_state_readout
 from .state import StateEncoder
-from .visual import VisualHead, random_shift
+from .visual import VisualHead, random_channel_gain, random_shift
 
 DEMO_DRAWS_FILE = "demo_draws.json"  # beside model.safetensors in a checkpoint (scan-export drops it)
 
@@ -411,7 +411,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
 
     def _encode_playout(self, batch: dict[str, Any], flat, augment: bool = False) -> tuple[Tensor, Tensor]:
         """emb^p and emb^crp of the playout frames, each (N, D) with N the frames ``flat`` lays out;
-        ``augment`` applies the training-time random shift (RGB and depth of a frame move together)."""
+        ``augment`` applies the training-time random shift (RGB and depth of a frame move together) and the
+        crop camera's colour jitter."""
         cfg = self.config
         if self._state_track:
             return self.visual_rgbd(flat(batch[cfg.env_state_key])), self.visual_crop(flat(batch[OBS_STATE]))
@@ -421,6 +422,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
             rgbd = random_shift(rgb if depth is None else torch.cat([rgb, depth], dim=1), cfg.random_shift)
             rgb, depth = rgbd[:, :3], (None if depth is None else rgbd[:, 3:])
             crop = random_shift(crop, cfg.random_shift)
+        if augment and cfg.crop_colour_jitter > 0:
+            crop = random_channel_gain(crop, cfg.crop_colour_jitter)
         return self.visual_rgbd(rgb, depth), self.visual_crop(crop)
 
     def _playout_states(self, batch: dict[str, Any]) -> PlayoutStates:

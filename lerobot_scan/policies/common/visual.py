@@ -238,3 +238,16 @@ def random_shift(x: Tensor, pad: int, generator: torch.Generator | None = None) 
     cols = (torch.arange(w, device=x.device)[None] + shift[:, 1:])[:, None, :].expand(n, h, w)
     index = (rows * (w + 2 * pad) + cols).flatten(1)[:, None].expand(-1, x.shape[1], -1)
     return padded.flatten(2).gather(2, index).view_as(x)
+
+
+def random_channel_gain(x: Tensor, spread: float, generator: torch.Generator | None = None) -> Tensor:
+    """Each image's colour channels scaled by gains drawn uniformly in [1 - spread, 1 + spread], one per
+    image and channel, clamped to [0, 1].
+
+    Args:
+        x: (N, C, H, W) float images in [0, 1].
+    """
+    if spread == 0:
+        return x
+    gain = 1 + spread * (2 * torch.rand(x.shape[:2], generator=generator) - 1)
+    return (x * gain.to(x.device, x.dtype)[:, :, None, None]).clamp(0, 1)
