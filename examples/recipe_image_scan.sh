@@ -13,12 +13,14 @@
 # steps, knobs and checkpoint choice; meta-BC as DAML, the different-expert variant), and so does LeRobot's
 # own ACT (TYPE=act: demo-blind, the peer a LeRobot user would pick; no EMA, LeRobot's sample order).
 # Run it whole, or one step:
-#   bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune|park]
+#   bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune|park|park-finetune]
 # (park: the run's last checkpoint, and the weights of the last VAL_LAST of STEPS that exist, into parked/,
-# to commit when a training outlives a session; `train` resumes from it on a machine that lacks the run.)
+# to commit when a training outlives a session; `train` resumes from it on a machine that lacks the run;
+# park-finetune: the environments `finetune` has finished, which it skips when run again.)
 # Knobs: TYPE (policy type, scan by default), TASK, DEMOS (the demos' arm: ur5e, the different expert, by
 # default; panda: the same expert, whose demos carry the agent's own actions, so `finetune` can run the
-# paper's fine-tuned rows: every novel env's K demos, 100 steps at lr 2e-5, then its meta-test), OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
+# paper's fine-tuned rows: every novel env's K demos, 100 steps at lr 2e-5, then its meta-test; POLICY: the
+# folder it starts from, the checkpoint `validate` chose by default, e.g. a cell's exported results/.../policy), OUT, DATA, STEPS, EPISODES (playouts per base env), EMA (decay of the weights' average),
 # TRIALS (test trials per novel env, paper: 20), CONTROL_TRIALS (for the swap and K = 1), BATCH (trials per
 # lerobot-eval batch), WATCH=1 (validate while training), VAL_LAST (validate and choose among the last N
 # checkpoints, 4 by default, as the EMA runs of results/image_track/ chose; 0 = all), EXTRA (lerobot-train flags), SEED (lerobot-train's, 1: every run so far), HUE (e.g. 0.15: hue and
@@ -168,7 +170,8 @@ finetune() {
     exit 2
   fi
   need_datasets $DATA/${TASK}_novel_$DEMOS
-  local ckpt; ckpt=$(chosen_checkpoint)
+  local ckpt=${POLICY:-}; [ -n "$ckpt" ] || ckpt=$(chosen_checkpoint)
+  unpark_finished_envs $OUT/test_${DEMOS}_finetuned
   $BIN/scan-finetune-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$DEMOS \
     --shots 5 1 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --batch-size "$BATCH" \
     --render-size 64 --output-dir $OUT/test_${DEMOS}_finetuned
@@ -181,6 +184,7 @@ case "${1:-all}" in
   test) test_best ;;
   finetune) finetune ;;
   park) park_run "$OUT/train" $((STEPS - (VAL_LAST - 1) * SAVE_FREQ)) ;;
+  park-finetune) park_finished_envs $OUT/test_${DEMOS}_finetuned ;;
   all) collect; train; validate; test_best ;;
-  *) echo "usage: bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune|park]" >&2; exit 2 ;;
+  *) echo "usage: bash examples/recipe_image_scan.sh [collect|train|validate|test|all|finetune|park|park-finetune]" >&2; exit 2 ;;
 esac

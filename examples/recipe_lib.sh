@@ -53,3 +53,26 @@ unpark_run() {
   mkdir -p "$train/checkpoints" && cp -r "$src"/* "$train/checkpoints/" && ln -s "$step" "$train/checkpoints/last"
   echo "resuming from the parked step $step ($src)"
 }
+
+park_finished_envs() {
+  # The environments a per-environment job (scan-finetune-eval's --output-dir $1: k<K>/env<NNN>/eval/) has
+  # finished, their eval_info.json only, to $PARKED/<its path below outputs/>, to commit when the job outlives
+  # a session; written aside, then moved in place.
+  local out=$1 dest=$PARKED/${1#outputs/} f n=0
+  rm -rf "$dest.tmp"
+  for f in "$out"/k*/env*/eval/eval_info.json; do
+    [ -f "$f" ] || continue
+    mkdir -p "$(dirname "$dest.tmp/${f#"$out"/}")" && cp "$f" "$dest.tmp/${f#"$out"/}" && n=$((n + 1))
+  done
+  if [ "$n" = 0 ]; then echo "$(basename "$0"): no finished environment to park in $out" >&2; exit 2; fi
+  rm -rf "$dest" && mv "$dest.tmp" "$dest"
+  echo "parked $n finished environments of $out in $dest: commit it; 'finetune' skips them when run again"
+}
+
+unpark_finished_envs() {
+  # The reverse, before the job runs: parked environments go back into $1, where one finished here is kept.
+  local out=$1 src=$PARKED/${1#outputs/}
+  [ -d "$src" ] || return 0
+  mkdir -p "$out" && cp -rn "$src"/. "$out"/
+  echo "reusing $(find "$src" -name eval_info.json | wc -l) parked finished environments ($src)"
+}

@@ -290,3 +290,35 @@ def test_a_parked_checkpoint_resumes_on_a_machine_without_the_run(tmp_path):
     run = subprocess.run(["bash", recipe, "park"], env={**env, "OUT": str(tmp_path / "none")},
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode == 2 and "no checkpoint to park" in run.stderr
+
+
+def test_park_finetune_keeps_the_finished_environments_and_the_rerun_skips_them(tmp_path):
+    """`park-finetune` copies the eval_info.json of every environment `finetune` has finished (none of an
+    unfinished one, no fine-tuned weights) into the repo; `finetune` puts them back first, where an
+    environment finished on this machine is kept, so scan-finetune-eval skips them."""
+    job = tmp_path / "out" / "test_ur5e_finetuned"
+    done = job / "k5" / "env003" / "eval" / "eval_info.json"
+    done.parent.mkdir(parents=True)
+    done.write_text('{"env": 3}')
+    (job / "k5" / "env004" / "train").mkdir(parents=True)  # fine-tuning, not yet evaluated
+    env = {**os.environ, "OUT": str(tmp_path / "out"), "PARKED": str(tmp_path / "parked")}
+    recipe = str(ROOT / "examples" / "recipe_image_scan.sh")
+    run = subprocess.run(
+        ["bash", recipe, "park-finetune"], env=env, capture_output=True, text=True, timeout=60
+    )
+    parked = Path(f"{tmp_path}/parked/{job}")
+    assert run.returncode == 0 and "parked 1 finished environments" in run.stdout, run.stderr
+    assert [str(p.relative_to(parked)) for p in parked.rglob("*.*")] == ["k5/env003/eval/eval_info.json"]
+    shutil.rmtree(tmp_path / "out")
+    here = job / "k1" / "env003" / "eval" / "eval_info.json"
+    here.parent.mkdir(parents=True)
+    here.write_text('{"here": true}')
+    (parked / "k1" / "env003" / "eval").mkdir(parents=True)
+    (parked / "k1" / "env003" / "eval" / "eval_info.json").write_text('{"parked": true}')
+    unpark = f"source {ROOT}/examples/recipe_lib.sh && unpark_finished_envs {job}"
+    run = subprocess.run(["bash", "-c", unpark], env=env, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0 and "reusing 2 parked finished environments" in run.stdout, run.stderr
+    assert done.read_text() == '{"env": 3}' and here.read_text() == '{"here": true}'
+    run = subprocess.run(["bash", recipe, "park-finetune"], env={**env, "OUT": str(tmp_path / "none")},
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert run.returncode == 2 and "no finished environment to park" in run.stderr

@@ -3,7 +3,9 @@
 # copies the validation curve and the meta-tests (results.json and .png, no videos) from the run's OUT into
 # results/image_track/<cell>/, then the diagnostics every cell has: success by target bowl and by cube start,
 # the trials paired with SCAN's on the same scenes, the swap control paired with its K = 5 run, the scenes
-# won in both bowl orders. The cell's README (what it shows) is written by hand.
+# won in both bowl orders; and the checkpoint the meta-test evaluated, exported (scan-export, ~3 MB) into
+# <cell>/policy/, so a later session fine-tunes or re-tests it without retraining (the run's outputs/ folder
+# does not survive a fresh machine). The cell's README (what it shows) is written by hand.
 #   bash tools/finish_cell.sh OUT CELL SCAN_TEST [TRAIN_LOG]
 #   bash tools/finish_cell.sh outputs/images/tanet_ppp results/image_track/tanet_ppp \
 #     results/image_track/ppp_task_ema/test_ur5e outputs/queue_s42.log
@@ -36,4 +38,6 @@ if [ -f "$R/${main}_swapped/results.json" ]; then
   $P tools/paired_trials.py "$R/$main" "$R/${main}_swapped" --swap-control --labels right_demos swapped_demos \
     --out "$D/paired_swap_control" | tail -3
 fi
-echo "$D: ${tests[*]}; next: its README.md, then bash tools/image_table1.sh"
+chosen=$(.venv/bin/scan-checkpoint-eval --train-dir "$R/train" --chosen)
+.venv/bin/scan-export "${chosen#* }/pretrained_model" "$D/policy" --results "$D/$main/results.json" | tail -1
+echo "$D: ${tests[*]}, policy/; next: its README.md, then bash tools/image_table1.sh"
