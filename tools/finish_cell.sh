@@ -18,6 +18,9 @@ for f in best.json curve.json curve.png; do
   [ -f "$R/train/val/$f" ] || { echo "$R/train/val/$f missing: validate first" >&2; exit 2; }
 done
 mkdir -p "$D/val" && cp "$R"/train/val/{best.json,curve.json,curve.png} "$D/val/"
+if [ -f "$R/train/val_trained/curve.json" ]; then  # an EMA run's trained weights, validated beside it
+  mkdir -p "$D/val_trained" && cp "$R"/train/val_trained/{best.json,curve.json,curve.png} "$D/val_trained/"
+fi
 tests=()
 for t in "$R"/test_*/; do
   t=$(basename "$t")
