@@ -142,18 +142,11 @@ validate() {
   if [ "$EMA" != 0 ]; then $val --workers 2 --trained-weights "${last[@]}"; fi
 }
 
-chosen_checkpoint() {
-  # The pretrained_model folder of the checkpoint `validate` chose (an error if it skipped one).
-  local chosen
-  chosen=$($BIN/scan-checkpoint-eval --train-dir "$OUT/train" --chosen) || return  # $(...) ignores set -e
-  echo "${chosen#* }/pretrained_model"
-}
-
 test_best() {
   # All 56 novel envs at K = 5, then the swapped-demos control (each env gets its reverse's) and K = 1 at
   # CONTROL_TRIALS per env, at the checkpoint `validate` chose. BATCH trials of an env step together.
   need_datasets $DATA/${TASK}_novel_$DEMOS
-  local ckpt; ckpt=$(chosen_checkpoint)
+  local ckpt; ckpt=$(chosen_checkpoint "$OUT/train")
   local run_eval="$BIN/scan-fewshot-eval --policy-path $ckpt --task $GYM_ID --demo-root $DATA/${TASK}_novel_$DEMOS \
     --env-indices all --workers 2 --batch-size $BATCH --render-size 64"
   $run_eval --shots 5 --episodes-per-env "$TRIALS" --output-dir $OUT/test_$DEMOS
@@ -170,7 +163,7 @@ finetune() {
     exit 2
   fi
   need_datasets $DATA/${TASK}_novel_$DEMOS
-  local ckpt=${POLICY:-}; [ -n "$ckpt" ] || ckpt=$(chosen_checkpoint)
+  local ckpt=${POLICY:-}; [ -n "$ckpt" ] || ckpt=$(chosen_checkpoint "$OUT/train")
   unpark_finished_envs $OUT/test_${DEMOS}_finetuned
   $BIN/scan-finetune-eval --policy-path "$ckpt" --task $GYM_ID --demo-root $DATA/${TASK}_novel_$DEMOS \
     --shots 5 1 --env-indices all --episodes-per-env "$TRIALS" --workers 2 --batch-size "$BATCH" \

@@ -23,7 +23,17 @@ need_datasets() {
   COLLECT_CHECK=--check collect > /dev/null
 }
 
+chosen_checkpoint() {
+  # The pretrained_model folder of the checkpoint `validate` chose in the training dir $1 (an error if it
+  # skipped one).
+  local chosen
+  chosen=$($BIN/scan-checkpoint-eval --train-dir "$1" --chosen) || return  # $(...) ignores set -e
+  echo "${chosen#* }/pretrained_model"
+}
+
 PARKED=${PARKED:-parked}  # in the repo: a run's last checkpoint, committed so a run longer than a session survives it
+
+parked_dir() { echo "$PARKED/${1#outputs/}"; }  # where $1 (a folder below outputs/) is parked
 
 park_run() {
   # Copies the run in $1 (a lerobot-train output dir)'s last checkpoint (weights, optimizer, RNG, demo draws)
@@ -31,7 +41,7 @@ park_run() {
   # Earlier checkpoints from step $2 on keep their weights too (the candidates of `validate --last`).
   local train=$1 keep_from=${2:-0} last=$1/checkpoints/last dest step ckpt
   if [ ! -L "$last" ]; then echo "$(basename "$0"): no checkpoint to park in $train" >&2; exit 2; fi
-  step=$(readlink "$last") dest=$PARKED/${train#outputs/}
+  step=$(readlink "$last") dest=$(parked_dir "$train")
   rm -rf "$dest.tmp" && mkdir -p "$dest.tmp" && cp -r "$train/checkpoints/$step" "$dest.tmp/"
   for ckpt in "$train"/checkpoints/[0-9]*; do
     ckpt=$(basename "$ckpt")
@@ -47,7 +57,8 @@ park_run() {
 unpark_run() {
   # The reverse, done by `train` when $1 has no checkpoint and a parked one exists: the checkpoints go back to
   # $1/checkpoints/, `last` pointing at the latest, as lerobot-train left them.
-  local train=$1 src=$PARKED/${1#outputs/} step
+  local train=$1 src step
+  src=$(parked_dir "$train")
   [ -d "$src" ] && [ ! -e "$train/checkpoints/last" ] || return 0
   step=$(ls "$src" | sort | tail -1)
   mkdir -p "$train/checkpoints" && cp -r "$src"/* "$train/checkpoints/" && ln -s "$step" "$train/checkpoints/last"
@@ -58,7 +69,8 @@ park_finished_envs() {
   # The environments a per-environment job (scan-finetune-eval's --output-dir $1: k<K>/env<NNN>/eval/) has
   # finished, their eval_info.json only, to $PARKED/<its path below outputs/>, to commit when the job outlives
   # a session; written aside, then moved in place.
-  local out=$1 dest=$PARKED/${1#outputs/} f n=0
+  local out=$1 dest f n=0
+  dest=$(parked_dir "$out")
   rm -rf "$dest.tmp"
   for f in "$out"/k*/env*/eval/eval_info.json; do
     [ -f "$f" ] || continue
@@ -71,7 +83,8 @@ park_finished_envs() {
 
 unpark_finished_envs() {
   # The reverse, before the job runs: parked environments go back into $1, where one finished here is kept.
-  local out=$1 src=$PARKED/${1#outputs/}
+  local out=$1 src
+  src=$(parked_dir "$out")
   [ -d "$src" ] || return 0
   mkdir -p "$out" && cp -rn "$src"/. "$out"/
   echo "reusing $(find "$src" -name eval_info.json | wc -l) parked finished environments ($src)"

@@ -12,15 +12,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ $# -lt 3 ]; then sed -n 2,9p "$0" >&2; exit 2; fi
-R=$1 D=$2 SCAN=$3 LOG=${4:-} P=.venv/bin/python
+R=$1 D=$2 SCAN=$3 LOG=${4:-} BIN=.venv/bin P=.venv/bin/python
+source examples/recipe_lib.sh  # chosen_checkpoint
 NAME=$(basename "$D")
 for f in best.json curve.json curve.png; do
   [ -f "$R/train/val/$f" ] || { echo "$R/train/val/$f missing: validate first" >&2; exit 2; }
 done
-mkdir -p "$D/val" && cp "$R"/train/val/{best.json,curve.json,curve.png} "$D/val/"
-if [ -f "$R/train/val_trained/curve.json" ]; then  # an EMA run's trained weights, validated beside it
-  mkdir -p "$D/val_trained" && cp "$R"/train/val_trained/{best.json,curve.json,curve.png} "$D/val_trained/"
-fi
+for v in val val_trained; do  # val_trained: an EMA run's trained weights, validated beside it
+  [ -f "$R/train/$v/curve.json" ] || continue
+  mkdir -p "$D/$v" && cp "$R/train/$v"/{best.json,curve.json,curve.png} "$D/$v/"
+done
 tests=()
 for t in "$R"/test_*/; do
   t=$(basename "$t")
@@ -41,6 +42,6 @@ if [ -f "$R/${main}_swapped/results.json" ]; then
   $P tools/paired_trials.py "$R/$main" "$R/${main}_swapped" --swap-control --labels right_demos swapped_demos \
     --out "$D/paired_swap_control" | tail -3
 fi
-chosen=$(.venv/bin/scan-checkpoint-eval --train-dir "$R/train" --chosen)
-.venv/bin/scan-export "${chosen#* }/pretrained_model" "$D/policy" --results "$D/$main/results.json" | tail -1
+ckpt=$(chosen_checkpoint "$R/train")
+$BIN/scan-export "$ckpt" "$D/policy" --results "$D/$main/results.json" | tail -1
 echo "$D: ${tests[*]}, policy/; next: its README.md, then bash tools/image_table1.sh"
