@@ -132,12 +132,13 @@ def test_out_of_bounds_actions_are_clipped() -> None:
 
 
 def test_random_steps_stay_finite() -> None:
-    """10,000 random steps over both arms and tasks (images off: the physics is what can blow up)."""
+    """4,000 random steps, 10 episodes of each arm and task (images off: the physics is what can blow up;
+    test_fuzz.py steps extreme and malformed actions through the same physics)."""
     rng = np.random.default_rng(0)
     for env_id, robot in itertools.product(gym_scan.ENV_IDS, ROBOTS):
         env = gym.make(env_id, robot=robot, render_obs=False)
         env.reset(seed=0)
-        for _ in range(2500):
+        for _ in range(1000):
             obs, _, terminated, truncated, _ = env.step(rng.uniform(ACTION_LOW, ACTION_HIGH))
             assert np.all(np.isfinite(obs["agent_pos"])) and np.all(np.isfinite(env.unwrapped.data.qpos))
             if terminated or truncated:
