@@ -322,3 +322,27 @@ def test_park_finetune_keeps_the_finished_environments_and_the_rerun_skips_them(
     run = subprocess.run(["bash", recipe, "park-finetune"], env={**env, "OUT": str(tmp_path / "none")},
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode == 2 and "no finished environment to park" in run.stderr
+
+
+def test_same_losses_compares_the_losses_of_two_train_logs_not_their_timings(tmp_path):
+    """tools/same_losses.sh: a retrained seeded run is told apart from another by its loss lines alone."""
+    line = ("INFO 2026-12-22 {t} ot_train.py:641 step:{s} smpl:400 ep:6 epch:0.01 loss:{loss} grdn:67.032 "
+            "lr:2.0e-04 updt_s:{u} data_s:0.119 smp/s:14 l_pos_act:5.688 l_g_act:0.634\n")  # fmt: skip
+    logs = {}
+    for name, t, u, last in (("a", "06:16:12", 0.454, -3.365), ("b", "12:12:32", 0.439, -3.365),
+                             ("c", "12:12:32", 0.439, -3.366)):  # fmt: skip
+        path = logs[name] = tmp_path / f"{name}.log"  # a tqdm bar before the INFO line, as a queue's log has
+        path.write_text("Training: 5%|\r" + line.format(t=t, s=50, loss=18.138, u=u)
+                        + line.format(t=t, s=100, loss=last, u=u))  # fmt: skip
+
+    def same(a: Path, b: Path) -> subprocess.CompletedProcess:
+        return subprocess.run(["bash", str(ROOT / "tools" / "same_losses.sh"), str(a), str(b)],
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+
+    agree, differ = same(logs["a"], logs["b"]), same(logs["a"], logs["c"])
+    assert agree.returncode == 0 and "2 logged steps compared (step:100): 0 differ" in agree.stdout
+    assert differ.returncode == 1 and "1 differ" in differ.stdout
+    empty = tmp_path / "empty.log"
+    empty.write_text("no training here\n")
+    run = same(empty, logs["a"])
+    assert run.returncode == 2 and f"no lerobot-train loss lines in {empty}" in run.stderr
