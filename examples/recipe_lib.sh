@@ -31,6 +31,11 @@ chosen_checkpoint() {
   echo "${chosen#* }/pretrained_model"
 }
 
+train_log_lines() {
+  # lerobot-train's INFO lines of each logged step in the log $1 (a queue's log: tqdm bars before them cut off).
+  grep -a "ot_train.py:[0-9]* step:" "$1" | sed 's/.*INFO/INFO/'
+}
+
 PARKED=${PARKED:-parked}  # in the repo: a run's last checkpoint, committed so a run longer than a session survives it
 
 parked_dir() { echo "$PARKED/${1#outputs/}"; }  # where $1 (a folder below outputs/) is parked

@@ -13,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ $# -lt 3 ]; then sed -n 2,9p "$0" >&2; exit 2; fi
 R=$1 D=$2 SCAN=$3 LOG=${4:-} BIN=.venv/bin P=.venv/bin/python
-source examples/recipe_lib.sh  # chosen_checkpoint
+source examples/recipe_lib.sh  # chosen_checkpoint, train_log_lines
 NAME=$(basename "$D")
 for f in best.json curve.json curve.png; do
   [ -f "$R/train/val/$f" ] || { echo "$R/train/val/$f missing: validate first" >&2; exit 2; }
@@ -32,7 +32,7 @@ main=$(printf '%s\n' "${tests[@]}" | grep -v -e _k1 -e _swapped -e _finetuned | 
 [ -n "$main" ] || { echo "no finished K = 5 meta-test in $R" >&2; exit 2; }
 if [ -n "$LOG" ]; then  # lerobot-train's INFO lines of the run, from the log its queue wrote
   (echo "# lerobot-train log lines (INFO) of $NAME, from $LOG"
-   grep -a "ot_train.py:[0-9]* step:" "$LOG" | sed 's/.*INFO/INFO/') > "$D/train_log.txt"
+   train_log_lines "$LOG") > "$D/train_log.txt"
 fi
 $P tools/success_by_bowl.py "$R/$main" --shots 5 --out "$D/$main/success_by_bowl.json" | tail -3
 $P tools/success_by_cube.py "$R/$main" --shots 5 --out "$D/$main/success_by_cube" | tail -3

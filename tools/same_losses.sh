@@ -5,15 +5,19 @@
 # retrained this way is the one that was evaluated. Exit 0 when they agree over the steps both logged.
 #   bash tools/same_losses.sh outputs/queue_s45b.log results/image_track/scan_ppp_same/train_log.txt
 set -euo pipefail
+cd "$(dirname "$0")/.."
 if [ $# -ne 2 ]; then sed -n 2,6p "$0" >&2; exit 2; fi
-losses() {
-  grep -a "ot_train.py:[0-9]* step:" "$1" | sed 's/.*INFO/INFO/' \
-    | grep -o -e "step:[0-9K]*" -e " loss:[-0-9.]*" -e " grdn:[-0-9.]*" -e " l_[a-z_]*:[-0-9.]*" \
-    | paste -sd' ' | sed 's/ step:/\nstep:/g'
+source examples/recipe_lib.sh  # train_log_lines
+losses() {  # one line a logged step: its step:, loss:, grdn: and l_*: fields
+  { train_log_lines "$1" || true; } \
+    | awk '{ s = ""; for (i = 1; i <= NF; i++) if ($i ~ /^(step|loss|grdn|l_[a-z_]+):/) s = s (s ? " " : "") $i; print s }'
 }
-a=$(losses "$1") b=$(losses "$2")
-n=$(( $(wc -l <<< "$a") < $(wc -l <<< "$b") ? $(wc -l <<< "$a") : $(wc -l <<< "$b") ))
-if [ -z "$a" ] || [ -z "$b" ]; then echo "no lerobot-train loss lines in $([ -z "$a" ] && echo "$1" || echo "$2")" >&2; exit 2; fi
-differ=$(diff <(head -n "$n" <<< "$a") <(head -n "$n" <<< "$b") | grep -c '^<' || true)
-echo "$n logged steps compared ($(head -n "$n" <<< "$a" | tail -1 | cut -d' ' -f1)): $differ differ"
+a=$(losses "$1")
+[ -n "$a" ] || { echo "no lerobot-train loss lines in $1" >&2; exit 2; }
+b=$(losses "$2")
+[ -n "$b" ] || { echo "no lerobot-train loss lines in $2" >&2; exit 2; }
+n=$(printf '%s\n' "$(wc -l <<< "$a")" "$(wc -l <<< "$b")" | sort -n | head -1)
+a=$(head -n "$n" <<< "$a") b=$(head -n "$n" <<< "$b")
+differ=$(diff <(echo "$a") <(echo "$b") | grep -c '^<' || true)
+echo "$n logged steps compared ($(tail -1 <<< "$a" | cut -d' ' -f1)): $differ differ"
 [ "$differ" -eq 0 ]
