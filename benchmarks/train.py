@@ -8,9 +8,10 @@ Each policy sees ``--states`` playout states per step: windows of ``train_window
 demo-conditioned types (batch = states / W), single states for ACT and for ``scan_w1`` (SCAN without
 windows, the training path before them). Policies run one after the other (DataLoader workers would
 otherwise share the cores); medians over ``--repeats`` steps. Targets: SCAN >= 0.5x BC and >= 10x scan_w1;
-``scan_task`` (SCAN on batches of one task, ``--policy.windows_per_task``) >= 0.8x BC. The demo-reading
-types' demo banks are decoded before the timed steps, as a run of thousands of steps has them after its first
-few hundred (``--cold-demos``: a run's first steps, where each draw decodes its demos).
+``scan_task`` (SCAN on batches of one task, ``--policy.windows_per_task``) >= 0.8x BC (``scan_task_nograd``:
+the same with ``demo_grad=False``). The demo-reading types' demo banks are decoded before the timed steps, as
+a run of thousands of steps has them after its first few hundred (``--cold-demos``: a run's first steps,
+where each draw decodes its demos).
 
 The default dataset is synthetic with 37 tasks (the number of distinct environments that made SCAN's
 demo encoding dominate), 6 episodes each, ~40 frames, 64 px; ``--root`` times a real dataset instead.
@@ -73,6 +74,8 @@ def policy_configs(
         "scan_w1": ScanConfig(**{**common, "train_window": 1}),
         # Batches of one task (Algorithm 1): one draw of K demos per step (lerobot_scan.task_batches).
         "scan_task": ScanConfig(**common, windows_per_task=batch),
+        # The same, its demo frames through the visual head without gradient (demo_grad=False).
+        "scan_task_nograd": ScanConfig(**common, windows_per_task=batch, demo_grad=False),
         "act": ACTConfig(device="cpu", push_to_hub=False, pretrained_backbone_weights=None),
     }
 
@@ -170,16 +173,19 @@ def main() -> None:
           f"{args.num_workers} DataLoader worker(s), {torch.get_num_threads()} torch thread(s), "
           f"demos {'decoded as drawn' if args.cold_demos else 'decoded before timing'}, "
           f"median of {args.repeats} steps")  # fmt: skip
-    print(f"{'policy':<12} {'s/step':>7} {'real states':>12} {'states/s':>9} {'x BC':>6}")
+    print(f"{'policy':<16} {'s/step':>7} {'real states':>12} {'states/s':>9} {'x BC':>6}")
     bc = results.get("bc", (0, 0, float("nan")))[2]
     for name, (seconds, real, rate) in results.items():
-        print(f"{name:<12} {seconds:>7.3f} {real:>12.1f} {rate:>9.1f} {rate / bc:>6.2f}")
+        print(f"{name:<16} {seconds:>7.3f} {real:>12.1f} {rate:>9.1f} {rate / bc:>6.2f}")
     if {"scan", "bc", "scan_w1"} <= results.keys():
         scan = results["scan"][2]
         print(f"SCAN/BC {scan / bc:.2f} (target >= 0.5); SCAN windows / SCAN single states "
               f"{scan / results['scan_w1'][2]:.1f}x (target >= 10)")  # fmt: skip
     if {"scan_task", "bc"} <= results.keys():
         print(f"SCAN on batches of one task / BC {results['scan_task'][2] / bc:.2f} (target >= 0.8)")
+    if {"scan_task_nograd", "bc"} <= results.keys():
+        nograd = results["scan_task_nograd"][2] / bc
+        print(f"... its demo frames without gradient / BC {nograd:.2f} (target >= 0.8)")
 
 
 if __name__ == "__main__":

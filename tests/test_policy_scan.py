@@ -11,6 +11,7 @@ from safetensors.torch import load_file, save_file
 
 from lerobot_scan.envs import ScanDepthEncoderStep, ScanEnvConfig
 from lerobot_scan.policies.common.demos import DemoBank
+from lerobot_scan.policies.metabc.configuration_metabc import MetaBCConfig
 from lerobot_scan.policies.scan.configuration_scan import ScanConfig
 from lerobot_scan.policies.scan.modeling_scan import ScanPolicy
 from lerobot_scan.synthetic import CROP_KEY, DEPTH_KEY, RGB_KEY, make_synthetic_dataset
@@ -80,6 +81,35 @@ def test_table5_ablations_train_without_their_modules(setup, dataset_root):
     assert all(p.grad is not None for p in policy.visual_rgbd.parameters())
     with pytest.raises(ValueError, match="visual_self_attention"):
         ScanConfig(obs_type="state", visual_self_attention=False)
+
+
+def test_demo_frames_without_gradient_cut_only_the_visual_heads_demo_path(setup):
+    """`demo_grad=False`: the same loss and the same gradient of the demo module (it still trains on the demo
+    embeddings), while the visual head's gradient loses the demo frames' part."""
+    import copy
+
+    batch = next(setup.batches())
+    grads = {}
+    for demo_grad in (True, False):
+        policy = copy.deepcopy(setup.policy)  # the same weights and demo-draw state
+        policy.config.demo_grad = demo_grad
+        policy.train()
+        torch.manual_seed(0)
+        loss, _ = policy.forward(batch)
+        loss.backward()
+        grads[demo_grad] = (
+            loss.item(),
+            {n: p.grad.clone() for n, p in policy.named_parameters() if p.grad is not None},
+        )
+    (loss_on, on), (loss_off, off) = grads[True], grads[False]
+    assert loss_on == loss_off and on.keys() == off.keys()
+    demo = [n for n in on if n.startswith("demo_module.")]
+    head = [n for n in on if n.startswith("visual_rgbd.")]
+    assert demo and head
+    assert all(torch.equal(on[n], off[n]) for n in demo)
+    assert not all(torch.allclose(on[n], off[n]) for n in head)
+    with pytest.raises(ValueError, match="demo_grad"):
+        MetaBCConfig(demo_grad=False)
 
 
 def test_overfits_one_batch(dataset_root):

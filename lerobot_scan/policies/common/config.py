@@ -90,6 +90,11 @@ class DemoConditionedConfig(PreTrainedConfig):
         demo_stride: if set, demos keep every `demo_stride`-th frame (at most `max_demo_frames`) instead of
             the uniform subsampling, so frame i of every demo is the same absolute step (TANet sets it).
         demo_seed: seed of the demo draws (training) and of the fixed per-task K demos at evaluation.
+        demo_grad: False: in training, the demo frames go through the visual head without gradient (the
+            demo module still trains on their embeddings; the head learns from the playout frames alone),
+            which cuts SCAN's demo encoding, most of its extra cost over BC, to a forward pass
+            (benchmarks/train.py); True = end to end, as the paper. SCAN, TaskEmb and TANet; meta-BC adapts
+            on its demo's frames and refuses False.
         demo_video_backend: decoder for video demo datasets.
         train_window: W, playout states per training sample (1 = single states). See docs/design.md.
         random_shift: DrQ random shift (Kostrikov et al. 2020) of the playout frames in training, in pixels
@@ -161,6 +166,7 @@ class DemoConditionedConfig(PreTrainedConfig):
     max_demo_frames: int | None = None
     demo_stride: int | None = None
     demo_seed: int = 0
+    demo_grad: bool = True
     demo_video_backend: str = "pyav"
 
     # Training samples.

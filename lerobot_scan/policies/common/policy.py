@@ -477,7 +477,8 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         """Embed the real frames of ``demos`` ((L_i, ...) each) and run the demo module on the padded
         embeddings."""
         # Only real frames go through the head; the (small) embeddings are padded afterwards.
-        emb = self.embed_demo_frames(torch.cat(list(demos)))  # (M, D)
+        with torch.set_grad_enabled(torch.is_grad_enabled() and self.config.demo_grad):
+            emb = self.embed_demo_frames(torch.cat(list(demos)))  # (M, D)
         demo_emb, lengths = stack_demos(emb.split([d.shape[0] for d in demos]))  # (N, L, D), (N,)
         return self.demo_module.encode_demos(demo_emb, lengths.to(emb.device))
 

@@ -63,6 +63,8 @@ class MetaBCConfig(DemoConditionedConfig):
                 f"`inner_steps` and `test_inner_steps` must be >= 1. Got {self.inner_steps}, "
                 f"{self.test_inner_steps}."
             )
+        if not self.demo_grad:
+            raise ValueError("`demo_grad=False` is for SCAN, TaskEmb and TANet: meta-BC adapts on its demo.")
         if self.inner_lr <= 0:
             raise ValueError(f"`inner_lr` must be positive. Got {self.inner_lr}.")
         if self.algorithm == "daml" and self.first_order:
