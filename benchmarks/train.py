@@ -181,11 +181,10 @@ def main() -> None:
         scan = results["scan"][2]
         print(f"SCAN/BC {scan / bc:.2f} (target >= 0.5); SCAN windows / SCAN single states "
               f"{scan / results['scan_w1'][2]:.1f}x (target >= 10)")  # fmt: skip
-    if {"scan_task", "bc"} <= results.keys():
-        print(f"SCAN on batches of one task / BC {results['scan_task'][2] / bc:.2f} (target >= 0.8)")
-    if {"scan_task_nograd", "bc"} <= results.keys():
-        nograd = results["scan_task_nograd"][2] / bc
-        print(f"... its demo frames without gradient / BC {nograd:.2f} (target >= 0.8)")
+    for name, what in (("scan_task", "SCAN on batches of one task"),
+                       ("scan_task_nograd", "... its demo frames without gradient")):  # fmt: skip
+        if {name, "bc"} <= results.keys():
+            print(f"{what} / BC {results[name][2] / bc:.2f} (target >= 0.8)")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """SCAN on a small multi-task LeRobotDataset made here (random images, not by gym_scan): training steps,
 overfitting, demo handling, select_action, checkpoints and the errors a user can hit."""
 
+import copy
 import math
 
 import numpy as np
@@ -86,8 +87,6 @@ def test_table5_ablations_train_without_their_modules(setup, dataset_root):
 def test_demo_frames_without_gradient_cut_only_the_visual_heads_demo_path(setup):
     """`demo_grad=False`: the same loss and the same gradient of the demo module (it still trains on the demo
     embeddings), while the visual head's gradient loses the demo frames' part."""
-    import copy
-
     batch = next(setup.batches())
     grads = {}
     for demo_grad in (True, False):
