@@ -43,7 +43,8 @@ parked_dir() { echo "$PARKED/${1#outputs/}"; }  # where $1 (a folder below outpu
 park_run() {
   # Copies the run in $1 (a lerobot-train output dir)'s last checkpoint (weights, optimizer, RNG, demo draws)
   # to $PARKED/<its path below outputs/>/<step>, replacing an older one; written aside, then moved in place.
-  # Earlier checkpoints from step $2 on keep their weights too (the candidates of `validate --last`).
+  # Earlier checkpoints from step $2 on keep their weights too (the candidates of `validate --last`), and
+  # their training_step.json, by which scan-checkpoint-eval counts a checkpoint as finished (not the optimizer).
   local train=$1 keep_from=${2:-0} last=$1/checkpoints/last dest step ckpt
   if [ ! -L "$last" ]; then echo "$(basename "$0"): no checkpoint to park in $train" >&2; exit 2; fi
   step=$(readlink "$last") dest=$(parked_dir "$train")
@@ -51,7 +52,8 @@ park_run() {
   for ckpt in "$train"/checkpoints/[0-9]*; do
     ckpt=$(basename "$ckpt")
     if [ "$ckpt" != "$step" ] && [ $((10#$ckpt)) -ge "$keep_from" ]; then
-      mkdir -p "$dest.tmp/$ckpt" && cp -r "$train/checkpoints/$ckpt/pretrained_model" "$dest.tmp/$ckpt/"
+      mkdir -p "$dest.tmp/$ckpt/training_state" && cp -r "$train/checkpoints/$ckpt/pretrained_model" "$dest.tmp/$ckpt/"
+      cp "$train/checkpoints/$ckpt/training_state/training_step.json" "$dest.tmp/$ckpt/training_state/"
     fi
   done
   rm -rf "$dest" && mv "$dest.tmp" "$dest"

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from cli_run import BIN, ENV
 
+from lerobot_scan.protocol.checkpoints import finished_checkpoints
 from lerobot_scan.protocol.preflight import check_checkpoint, check_demos
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -276,8 +277,9 @@ def test_a_parked_checkpoint_resumes_on_a_machine_without_the_run(tmp_path):
     assert run.returncode == 0, run.stderr
     assert sorted(str(p.relative_to(parked)) for p in parked.rglob("*.*")) == [
         "002000/pretrained_model/model.safetensors",  # a candidate of validate --last 3 at 4,000 steps
+        "002000/training_state/training_step.json",  # its marker of a finished checkpoint, no optimizer
         "003000/pretrained_model/model.safetensors",
-        "003000/training_state/training_step.json",  # only the last one resumes
+        "003000/training_state/training_step.json",
     ]
     shutil.rmtree(tmp_path / "out")
     unpark = f"source {ROOT}/examples/recipe_lib.sh && unpark_run {train} && unpark_run {train}"
@@ -287,6 +289,7 @@ def test_a_parked_checkpoint_resumes_on_a_machine_without_the_run(tmp_path):
     assert (train / "checkpoints" / "002000" / "pretrained_model" / "model.safetensors").read_text() == (
         "002000/pretrained_model/model.safetensors"
     )
+    assert [step for step, _ in finished_checkpoints(train)] == [2000, 3000]  # validate --last sees both
     run = subprocess.run(["bash", recipe, "park"], env={**env, "OUT": str(tmp_path / "none")},
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode == 2 and "no checkpoint to park" in run.stderr
