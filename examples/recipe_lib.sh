@@ -52,7 +52,8 @@ park_run() {
   for ckpt in "$train"/checkpoints/[0-9]*; do
     ckpt=$(basename "$ckpt")
     if [ "$ckpt" != "$step" ] && [ $((10#$ckpt)) -ge "$keep_from" ]; then
-      mkdir -p "$dest.tmp/$ckpt/training_state" && cp -r "$train/checkpoints/$ckpt/pretrained_model" "$dest.tmp/$ckpt/"
+      mkdir -p "$dest.tmp/$ckpt/training_state"
+      cp -r "$train/checkpoints/$ckpt/pretrained_model" "$dest.tmp/$ckpt/"
       cp "$train/checkpoints/$ckpt/training_state/training_step.json" "$dest.tmp/$ckpt/training_state/"
     fi
   done
