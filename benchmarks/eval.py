@@ -11,8 +11,9 @@ wall time is the harness (tensor conversion, bookkeeping). The peer is the scrip
 vector envs (``ScanEnvConfig.create_envs``, same batch, same trial seeds, same scene keying), stepped the way
 `lerobot-eval`'s rollout steps them (until every env of the batch is done); it needs no policy, no
 processors and no video. The printed ratio is policy-run time per trial / expert time per trial
-(target <= 1.5); python start-up (importing torch and LeRobot) is timed once in a subprocess and reported
-beside it, since every `lerobot-eval` process pays it.
+(target <= 1.5; with ``--repeats N`` the median of N pairs, alternating which runs first); python start-up
+(importing torch and LeRobot) is timed once in a subprocess and reported beside it, since every
+`lerobot-eval` process pays it.
 
     .venv/bin/python benchmarks/eval.py --policy-path checkpoints/scan_pp_image \\
         --demo-root data/images/pp_novel_ur5e --env-indices 0-3 --batch-size 10
@@ -206,44 +207,31 @@ def python_startup_s() -> float:
     return time.perf_counter() - start
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--policy-path", type=Path, required=True)
-    p.add_argument("--demo-root", type=Path, required=True)
-    p.add_argument("--task", default="ScanPickPlace-v0")
-    p.add_argument("--env-indices", default="0-3")
-    p.add_argument("--episodes-per-env", type=int, default=20, help="the meta-test's (paper: 20)")
-    p.add_argument("--batch-size", type=int, default=10)
-    p.add_argument("--shots", type=int, default=5)
-    p.add_argument("--seed", type=int, default=1000)
-    p.add_argument("--render-size", type=int, default=64)
-    p.add_argument("--videos-per-env", type=int, default=2, help="as scan-fewshot-eval's (lerobot-eval: 10)")
-    p.add_argument("--out", type=Path, default=None, help="write the measurements as JSON here")
-    args = p.parse_args(argv)
-    indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS["novel"])))
-    run = FewShotRun(
-        policy_path=args.policy_path, task=args.task, demo_root=args.demo_root, env_indices=indices,
-        episodes_per_env=args.episodes_per_env, batch_size=args.batch_size, seed=args.seed,
-        render_size=args.render_size, videos_per_env=args.videos_per_env,
-    )  # fmt: skip
-    env_cfg = ScanEnvConfig(
-        task=args.task, env_indices=indices, obs_type=env_obs_type(args.policy_path),
-        render_size=args.render_size,
-    )  # fmt: skip
-    import_s = python_startup_s()
-    expert = expert_run(env_cfg, args.episodes_per_env, args.batch_size, args.seed)
-    with tempfile.TemporaryDirectory() as tmp:
-        policy = policy_run(run, args.shots, Path(tmp) / "eval")
+REPEAT_KEYS = (
+    "policy_first",
+    "ratio_policy_to_expert",
+    "ratio_env_steps",
+    "ratio_s_per_env_step",
+    "ratio_rollouts",
+    "s_per_trial",
+)
+
+
+def measure(
+    run: FewShotRun, env_cfg: ScanEnvConfig, args: argparse.Namespace, out: Path, policy_first: bool
+) -> dict[str, Any]:
+    """One policy run and one expert run, back to back, and their ratios."""
+    expert_fn = functools.partial(expert_run, env_cfg, args.episodes_per_env, args.batch_size, args.seed)
+    if policy_first:
+        policy = policy_run(run, args.shots, out)
+        expert = expert_fn()
+    else:
+        expert = expert_fn()
+        policy = policy_run(run, args.shots, out)
     expert_s = expert["startup_s"] + expert["rollout_s"]
     per_trial = {"policy": policy["wall_s"] / policy["trials"], "expert": expert_s / expert["trials"]}
-    result = {
-        "policy_path": str(args.policy_path),
-        "obs_type": env_cfg.obs_type,
-        "envs": len(indices),
-        "episodes_per_env": args.episodes_per_env,
-        "batch_size": args.batch_size,
-        "videos_per_env": args.videos_per_env,
-        "python_startup_s": import_s,
+    return {
+        "policy_first": policy_first,
         "policy": policy,
         "expert": expert,
         "s_per_trial": per_trial,
@@ -257,6 +245,60 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_rollouts": ((policy["wall_s"] - policy["setup_s"]) / policy["trials"])
         / (expert["rollout_s"] / expert["trials"]),
     }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--policy-path", type=Path, required=True)
+    p.add_argument("--demo-root", type=Path, required=True)
+    p.add_argument("--task", default="ScanPickPlace-v0")
+    p.add_argument("--env-indices", default="0-3")
+    p.add_argument("--episodes-per-env", type=int, default=20, help="the meta-test's (paper: 20)")
+    p.add_argument("--batch-size", type=int, default=10)
+    p.add_argument("--shots", type=int, default=5)
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--render-size", type=int, default=64)
+    p.add_argument("--videos-per-env", type=int, default=2, help="as scan-fewshot-eval's (lerobot-eval: 10)")
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="policy and expert runs, alternating which goes first; the median ratio is reported "
+        "(one pair's ratio moves by about +-0.2 on a 2-core machine)",
+    )
+    p.add_argument("--out", type=Path, default=None, help="write the measurements as JSON here")
+    args = p.parse_args(argv)
+    indices = list(parse_env_indices(args.env_indices, len(ENVIRONMENTS["novel"])))
+    run = FewShotRun(
+        policy_path=args.policy_path, task=args.task, demo_root=args.demo_root, env_indices=indices,
+        episodes_per_env=args.episodes_per_env, batch_size=args.batch_size, seed=args.seed,
+        render_size=args.render_size, videos_per_env=args.videos_per_env,
+    )  # fmt: skip
+    env_cfg = ScanEnvConfig(
+        task=args.task, env_indices=indices, obs_type=env_obs_type(args.policy_path),
+        render_size=args.render_size,
+    )  # fmt: skip
+    import_s = python_startup_s()
+    measured = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.repeats):
+            # Every other repeat runs the policy first: a drift of the machine's speed sides with neither.
+            measured.append(measure(run, env_cfg, args, Path(tmp) / f"eval{i}", policy_first=i % 2 == 1))
+    ratios = [m["ratio_policy_to_expert"] for m in measured]
+    median = sorted(range(len(measured)), key=ratios.__getitem__)[len(measured) // 2]
+    result = {
+        "policy_path": str(args.policy_path),
+        "obs_type": env_cfg.obs_type,
+        "envs": len(indices),
+        "episodes_per_env": args.episodes_per_env,
+        "batch_size": args.batch_size,
+        "videos_per_env": args.videos_per_env,
+        "python_startup_s": import_s,
+        **measured[median],  # the repeat of the median ratio, with its time split
+        "repeats": [{k: m[k] for k in REPEAT_KEYS} for m in measured],
+    }
+    policy, expert, per_trial = result["policy"], result["expert"], result["s_per_trial"]
+    expert_s = expert["startup_s"] + expert["rollout_s"]
     show: Callable[[float], str] = lambda x: f"{x:7.2f} s"  # noqa: E731
     trials, wall = policy["trials"], policy["wall_s"]
     print(f"policy run: {trials} trials in {show(wall)}, success {policy['success']:.0%}", flush=True)
@@ -272,6 +314,9 @@ def main(argv: list[str] | None = None) -> int:
         f"x{result['ratio_env_steps']:.2f} * s per step x{result['ratio_s_per_env_step']:.2f}"
     )
     print(f"rollouts alone (set-up of both runs left out): ratio {result['ratio_rollouts']:.2f}")
+    if args.repeats > 1:
+        each = ", ".join(f"{r:.2f}" for r in ratios)
+        print(f"ratio of each repeat: {each}; the median's split above")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2) + "\n")
