@@ -71,6 +71,8 @@ def policy_configs(
         "taskemb": TaskEmbConfig(**taskemb),
         "bc": BCConfig(**common),
         "metabc_daml": MetaBCConfig(**common, algorithm="daml"),
+        # The same on batches of one task: one inner loop per step instead of one per task of the batch.
+        "metabc_task": MetaBCConfig(**common, algorithm="daml", windows_per_task=batch),
         "scan_w1": ScanConfig(**{**common, "train_window": 1}),
         # Batches of one task (Algorithm 1): one draw of K demos per step (lerobot_scan.task_batches).
         "scan_task": ScanConfig(**common, windows_per_task=batch),

@@ -265,6 +265,23 @@ def test_policy_shapes_overfit_and_round_trip(type_key: str, dataset_root: Path,
         torch.testing.assert_close(loaded.select_action(step), policy.select_action(step))
 
 
+@pytest.mark.parametrize("type_key", list(TYPES))
+def test_windows_per_task_gives_every_type_batches_of_one_task(type_key: str, dataset_root: Path) -> None:
+    """`windows_per_task` is honoured by every type, those without a demo module (BC, meta-BC) too: until
+    session 48 their constructors never asked for task batches, so they trained on LeRobot's mixed order
+    (meta-BC adapting once per task of the batch, ~4x the cost) under a config that said otherwise."""
+    setup = _setup(type_key, dataset_root, batch_size=4, windows_per_task=4)
+    batches = setup.batches()
+    tasks = [set(next(batches)["task"]) for _ in range(6)]
+    assert all(len(t) == 1 for t in tasks), tasks
+    assert len(set.union(*tasks)) > 1  # the batches still visit several tasks
+    mixed = _setup(type_key, dataset_root, batch_size=4).batches()  # off: LeRobot's order mixes them
+    assert any(len(set(next(mixed)["task"])) > 1 for _ in range(6))
+    if type_key.startswith("metabc"):
+        setup.policy.train()
+        assert setup.policy.forward(next(batches))[1]["tasks"] == 1.0  # one inner loop per step
+
+
 def test_taskemb_policy_ignores_middle_frames_of_a_demo(dataset_root: Path) -> None:
     torch.manual_seed(0)
     setup = _setup("taskemb", dataset_root)

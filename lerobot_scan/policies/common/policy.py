@@ -160,8 +160,9 @@ class DemoConditionedPolicy(PreTrainedPolicy):
         self.demo_module = self.make_demo_module()
         task_dim = self.demo_module.task_dim if self.demo_module is not None else 0
         self._uses_demos = task_dim > 0
-        if dataset_meta is not None and config.windows_per_task > 0 and self._uses_demos:
-            # lerobot-train builds its sampler after the policy: batches of one task each (Algorithm 1)
+        if dataset_meta is not None and config.windows_per_task > 0:
+            # lerobot-train builds its sampler after the policy: batches of one task each (Algorithm 1), for
+            # every type, those without a demo module (BC, meta-BC) included
             task_batches.request(config.windows_per_task, [t[0] for t in dataset_meta.episodes["tasks"]])
         self.actor = ActorNet(
             config.embed_dim,

@@ -216,6 +216,7 @@ class MetaBCPolicy(DemoConditionedPolicy):
             loss = loss + weight * task_loss
             for name, value in {**terms, "inner_loss_pre_adapt": pre_loss.item()}.items():
                 metrics[name] = metrics.get(name, 0.0) + weight * value
+        metrics["tasks"] = float(len(set(s.tasks)))  # inner loops this step (1: task batches)
         return self._with_aux_loss(loss, metrics, s, batch), metrics
 
     @torch.no_grad()
