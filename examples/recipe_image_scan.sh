@@ -34,7 +34,9 @@
 # set OUT),
 # TASK_BATCHES (1: every batch of 8 windows from one task, one draw of demos per step, paper Algorithm 1;
 # 3.7x SCAN's training speed, results/benchmarks/train_task_batches.txt, the default; 0 = LeRobot's mixed
-# order; without the EMA one-task batches swing, results/image_track/task_batches/), TRAIN_THREADS and
+# order; without the EMA one-task batches swing, results/image_track/task_batches/; BC and meta-BC ran in the
+# mixed order whatever it said until session 48, so TASK_BATCHES=0 reruns their cells; meta-BC 3.6x faster
+# on one-task batches, results/benchmarks/train_metabc_task_s48.txt), TRAIN_THREADS and
 # LOADER_WORKERS (lerobot-train's torch threads and --num_workers, 1 and 1 by default; keep them across a
 # resume: another thread count changes the float sums, so the continuation is not the same run to the bit).
 set -euo pipefail
