@@ -94,8 +94,8 @@ class DemoConditionedConfig(PreTrainedConfig):
             demo module still trains on their embeddings; the head learns from the playout frames alone),
             which cuts SCAN's demo encoding, most of its extra cost over BC, to a forward pass
             (benchmarks/train.py); True = end to end, as the paper. SCAN, TaskEmb and TANet; meta-BC adapts
-            on its demo's frames and refuses False. False cost nothing on PP and 19 points of image PPP
-            success (results/image_track/scan_ppp_demo_nograd/).
+            on its demo's frames and refuses False. False cost nothing on PP and 6-19 points of image
+            PPP success (results/image_track/scan_ppp_demo_nograd/).
         demo_video_backend: decoder for video demo datasets.
         train_window: W, playout states per training sample (1 = single states). See docs/design.md.
         random_shift: DrQ random shift (Kostrikov et al. 2020) of the playout frames in training, in pixels
