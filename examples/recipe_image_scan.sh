@@ -30,9 +30,8 @@
 # CROP_JITTER (e.g. 0.5: each crop-camera playout frame's colour channels scaled by gains in [0.5, 1.5] in
 # training, so the release cannot key on the bowl's colour, results/image_track/ppp_dark_bowls/; 0 = none,
 # the default; set OUT for such a run), EXTRA=--policy.demo_grad=false (the demo frames through the visual head
-# without gradient in training: 1.24x SCAN's training speed, as good on PP, results/image_track/scan_pp_demo_nograd/, 6-19 points worse on PPP,
-# results/image_track/scan_ppp_demo_nograd/;
-# set OUT),
+# without gradient in training: 1.24x SCAN's training speed, as good on PP, results/image_track/scan_pp_demo_nograd/,
+# 6-19 points worse on PPP, results/image_track/scan_ppp_demo_nograd/; set OUT),
 # TASK_BATCHES (1: every batch of 8 windows from one task, one draw of demos per step, paper Algorithm 1;
 # 3.7x SCAN's training speed, results/benchmarks/train_task_batches.txt, the default; 0 = LeRobot's mixed
 # order; without the EMA one-task batches swing, results/image_track/task_batches/; BC and meta-BC ran in the
