@@ -216,7 +216,9 @@ def test_video_storage_decodes_with_both_backends_and_matches_images(
 def test_lerobot_defaults_to_torchcodec_without_a_traceback() -> None:
     """torchcodec needs system FFmpeg 4-8 libraries; without them every LeRobot import logs a traceback."""
     code = "from lerobot.utils.import_utils import get_safe_default_video_backend as g; print(g())"
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    run = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
     assert run.stdout.split()[-1] == "torchcodec", (
         "torchcodec cannot load its FFmpeg libraries: `bash .ci/run` installs them (libavutil57, ...):\n"
         + run.stderr[-2000:]

@@ -74,14 +74,14 @@ def test_lerobot_eval_with_a_repo_id(hub_home: Path, tmp_path: Path) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     subprocess.run([str(bin_dir / "gym-scan-collect"), "--task", "pp", "--split", "novel", "--robot", "ur5e",
                     "--obs-type", "state", "--env-indices", "3", "--episodes-per-env", "2", "--workers", "1",
-                    "--root", str(demos)], check=True, env=env, capture_output=True)  # fmt: skip
+                    "--root", str(demos)], check=True, env=env, capture_output=True, timeout=300)  # fmt: skip
     out = tmp_path / "eval"
     proc = subprocess.run([str(bin_dir / "lerobot-eval"), f"--policy.path={REPO_ID}", "--policy.device=cpu",
                            f"--policy.demo_root={demos}", "--policy.n_demos=2", "--env.type=scan",
                            "--env.obs_type=state", "--env.split=novel", "--env.env_indices=[3]",
                            "--env.render_size=32", "--eval.n_episodes=1", "--eval.batch_size=1",
                            "--eval.use_async_envs=false", f"--output_dir={out}"],
-                          env=env, capture_output=True, text=True)  # fmt: skip
+                          env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     info = json.loads((out / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
@@ -118,7 +118,7 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
                            "--env.scenes=shared",  # the scenes of that test (made before the pair keying)
                            f"--output_dir={out}"],
                           env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"},
-                          capture_output=True, text=True)  # fmt: skip
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     overall = json.loads((out / "eval_info.json").read_text())["overall"]
     assert overall["n_episodes"] == 4 and overall["pc_success"] == 100.0
@@ -139,7 +139,7 @@ def novel_demos(tmp_path_factory: pytest.TempPathFactory):
                             "--episodes-per-env", "5", "--seed", "100", "--workers", "1",
                             "--root", str(root)],
                            check=True, env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"},
-                           capture_output=True)  # fmt: skip
+                           capture_output=True, timeout=600)  # fmt: skip
             folders[key] = root
         return folders[key]
 

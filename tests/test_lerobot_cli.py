@@ -69,12 +69,12 @@ def test_train_then_eval(collected, tmp_path):
         "ema": False, "train_dataset": "local/scan_pp_novel_panda", "fine_tuned": False,
     }  # fmt: skip
     shared = [*fewshot, "--scenes=shared"]  # a rerun under the old scenes must not reuse this one
-    proc = subprocess.run(shared, cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    proc = subprocess.run(shared, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "played with --scenes pair, not shared" in proc.stderr
     other = tmp_path / "other_checkpoint"  # e.g. a validation rerun that chose another step
     shutil.copytree(ckpt, other)
     moved = [a.replace(f"--policy-path={ckpt}", f"--policy-path={other}") for a in fewshot]
-    proc = subprocess.run(moved, cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    proc = subprocess.run(moved, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and f"played with --policy-path {Path(ckpt).resolve()}, not" in proc.stderr
 
     # Two lerobot-eval workers over disjoint envs, merged; and the swap control (env 7 is env 0 reversed).
@@ -143,7 +143,9 @@ def test_train_then_eval(collected, tmp_path):
     assert robust["demo_length"]["1"]["optimal"] is None
     assert robust["demo_length"]["1"]["suboptimal"] > robust["demo_length"]["0"]["optimal"]
     # A rerun over other environments into the same folder is refused, not mixed with the first's demos.
-    rerun = subprocess.run([*robust_args, "--env-indices=2"], cwd=tmp_path, capture_output=True, text=True)
+    rerun = subprocess.run(
+        [*robust_args, "--env-indices=2"], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
     assert rerun.returncode == 2 and "different arguments" in rerun.stderr, rerun.stderr[-2000:]
 
     # Fine-tuning (same expert, demos with actions) is one lerobot-train from the checkpoint at lr 2e-5.
