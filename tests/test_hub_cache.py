@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_run import BIN, run
 
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "scan_pp_state"
 REPO_ID = "scan-lerobot/scan_pp_state"
@@ -111,15 +112,11 @@ def test_shipped_image_bc_grasps_in_lerobot_eval(tmp_path: Path) -> None:
     assert "/work/" not in (folder / "config.json").read_text()
     assert "96.25" in (folder / "README.md").read_text()
     out = tmp_path / "eval"
-    proc = subprocess.run([str(Path(sys.executable).parent / "lerobot-eval"), f"--policy.path={folder}",
-                           "--policy.device=cpu", "--env.type=scan", "--env.split=base",
-                           "--env.env_indices=[0,63]", "--env.render_size=32", "--eval.n_episodes=2",
-                           "--eval.batch_size=2", "--eval.use_async_envs=false", "--seed=1000",
-                           "--env.scenes=shared",  # the scenes of that test (made before the pair keying)
-                           f"--output_dir={out}"],
-                          env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"},
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    run([str(BIN / "lerobot-eval"), f"--policy.path={folder}", "--policy.device=cpu", "--env.type=scan",
+         "--env.split=base", "--env.env_indices=[0,63]", "--env.render_size=32", "--eval.n_episodes=2",
+         "--eval.batch_size=2", "--eval.use_async_envs=false", "--seed=1000",
+         "--env.scenes=shared",  # the scenes of that test (made before the pair keying)
+         f"--output_dir={out}"], cwd=tmp_path)  # fmt: skip
     overall = json.loads((out / "eval_info.json").read_text())["overall"]
     assert overall["n_episodes"] == 4 and overall["pc_success"] == 100.0
 
@@ -134,12 +131,9 @@ def novel_demos(tmp_path_factory: pytest.TempPathFactory):
         key = (task, env_index, reverse)
         if key not in folders:
             root = tmp_path_factory.mktemp(f"demos_{task}_{env_index}") / "demos"
-            subprocess.run([str(Path(sys.executable).parent / "gym-scan-collect"), "--task", task,
-                            "--split", "novel", "--robot", "ur5e", "--env-indices", f"{env_index},{reverse}",
-                            "--episodes-per-env", "5", "--seed", "100", "--workers", "1",
-                            "--root", str(root)],
-                           check=True, env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"},
-                           capture_output=True, timeout=600)  # fmt: skip
+            run([str(BIN / "gym-scan-collect"), "--task", task, "--split", "novel", "--robot", "ur5e",
+                 "--env-indices", f"{env_index},{reverse}", "--episodes-per-env", "5", "--seed", "100",
+                 "--workers", "1", "--root", str(root)], cwd=root.parent)  # fmt: skip
             folders[key] = root
         return folders[key]
 
@@ -164,17 +158,15 @@ def test_shipped_image_policy_reads_its_demos_in_lerobot_eval(name: str, novel_d
     policy = get_policy_class(policy_type).from_pretrained(folder)
     assert policy.config.obs_type == "images" and policy.config.demo_root is None
     assert "/work/" not in (folder / "config.json").read_text()
-    bin_dir, env = Path(sys.executable).parent, {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     demos = novel_demos(task, env_index, reverse)
     successes, picks = {}, {}
     for swap in (False, True):
         out = tmp_path / f"eval_swap{int(swap)}"
-        subprocess.run([str(bin_dir / "scan-fewshot-eval"), "--policy-path", str(folder), "--task", gym_id,
-                        "--demo-root", str(demos), "--shots", "5", "--env-indices", str(env_index),
-                        "--episodes-per-env", "2", "--batch-size", "2", "--render-size", "32",
-                        "--output-dir", str(out),
-                        *(["--swap-demos"] if swap else [])],
-                       check=True, env=env, capture_output=True)  # fmt: skip
+        run([str(BIN / "scan-fewshot-eval"), "--policy-path", str(folder), "--task", gym_id,
+             "--demo-root", str(demos), "--shots", "5", "--env-indices", str(env_index),
+             "--episodes-per-env", "2", "--batch-size", "2", "--render-size", "32",
+             "--output-dir", str(out),
+             *(["--swap-demos"] if swap else [])], cwd=tmp_path)  # fmt: skip
         summary = json.loads((out / "results.json").read_text())["shots"]["5"]
         successes[swap], picks[swap] = summary["success_mean"], summary["stage_success_mean"][0]
     # Two trials of the meta-test's scenes (keyed on the bowl pair): the right demos complete the task in at
