@@ -168,7 +168,7 @@ def test_lerobots_own_act_is_meta_tested_as_the_demo_blind_peer(collected_state,
     (row,) = collect_rows(out_dir)
     assert (row["method"], row["setting"]) == ("act", "same") and set(row["cells"]) == {"pp_k5"}
     refused = subprocess.run([*flags, "--trained-weights"], cwd=tmp_path, env=ENV, capture_output=True,
-                             text=True)  # fmt: skip
+                             text=True, timeout=120)  # fmt: skip
     assert refused.returncode == 2 and "--trained-weights is for our policies' EMA" in refused.stderr
 
 
