@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 I=results/image_track
 RUNS=(
   $I/task_batches_ema $I/ppp_task_ema $I/random_cubes results/state_track $I/shipped_pair_scenes
-  $I/taskemb_pp $I/tanet_pp $I/scan_pp_noinv $I/scan_pp_seed2 $I/scan_pp_nosa $I/bc_pp $I/metabc_pp
+  $I/taskemb_pp $I/tanet_pp $I/scan_pp_noinv $I/scan_pp_seed2 $I/scan_pp_nosa $I/bc_pp_tb $I/metabc_pp
   $I/taskemb_ppp $I/bc_ppp_tb $I/tanet_ppp $I/scan_ppp_same $I/tanet_ppp_same $I/scan_pp_same $I/tanet_pp_same
   $I/metabc_ppp
 )
